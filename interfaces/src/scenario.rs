@@ -1,0 +1,1042 @@
+//! The scenario: everything a run is built from, as one TOML file.
+//!
+//! Every field has a default (the embedded default scenario follows the paper's
+//! simulation), unknown keys are refused, and [`Scenario::validate`] names each
+//! offending field with its allowed range, e.g.
+//! `thermal_field.thermals[0].zi_m must be > 0, got -3`.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+use crate::messages::MAX_THERMALS;
+
+/// Updraft model used for the truth (`thermal_field.truth_model`) or by the
+/// estimator's observation model (`filter.observation_model`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum UpdraftModel {
+    /// Allen's MATLAB reference function (NASA TM), which produced his check case.
+    #[default]
+    AllenReference,
+    /// The equations as printed in the AIAA paper and the source paper.
+    AllenPrinted,
+    /// A Gaussian bell `wc exp(-(r/R)²)`, the shape ArduPilot's soaring EKF assumes.
+    Gaussian,
+}
+
+impl UpdraftModel {
+    pub const ALL: [UpdraftModel; 3] = [Self::AllenReference, Self::AllenPrinted, Self::Gaussian];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::AllenReference => "allen-reference",
+            Self::AllenPrinted => "allen-printed",
+            Self::Gaussian => "gaussian",
+        }
+    }
+}
+
+impl fmt::Display for UpdraftModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for UpdraftModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                format!("unknown updraft model {s:?}: expected allen-reference, allen-printed or gaussian")
+            })
+    }
+}
+
+/// The whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// A name for logs and reports.
+    pub name: String,
+    /// Seed of every random process of the run (each component derives its own stream).
+    pub seed: u64,
+    /// Length of the run, s of sim time.
+    pub duration_s: f64,
+    /// Start of the steady-state window over which errors are reported, s.
+    pub steady_state_start_s: f64,
+    pub clock: ClockConfig,
+    pub aircraft: AircraftConfig,
+    pub thermal_field: ThermalFieldConfig,
+    pub sensors: SensorConfig,
+    pub filter: FilterConfig,
+    pub guidance: GuidanceConfig,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            name: "paper-default".into(),
+            seed: 1,
+            duration_s: 600.0,
+            steady_state_start_s: 120.0,
+            clock: ClockConfig::default(),
+            aircraft: AircraftConfig::default(),
+            thermal_field: ThermalFieldConfig::default(),
+            sensors: SensorConfig::default(),
+            filter: FilterConfig::default(),
+            guidance: GuidanceConfig::default(),
+        }
+    }
+}
+
+/// Rates and the command latency.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClockConfig {
+    /// Plant (and sensor, energy) rate, Hz.
+    pub plant_hz: f64,
+    /// Guidance output of tick k acts on the plant at tick k + d (d ≥ 1), as on a real
+    /// autopilot; both the in-process pipeline and the multi-process bench apply it.
+    pub command_latency_ticks: u32,
+}
+
+impl Default for ClockConfig {
+    fn default() -> Self {
+        Self {
+            plant_hz: 50.0,
+            command_latency_ticks: 1,
+        }
+    }
+}
+
+/// The airframe and its low-level control loops (the default is a small electric
+/// motor glider of 2.5 kg).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct AircraftConfig {
+    pub mass_kg: f64,
+    pub wing_area_m2: f64,
+    /// Zero-lift drag coefficient of the parabolic polar CD = CD0 + k CL².
+    pub cd0: f64,
+    /// Induced-drag factor k = 1 / (π e AR).
+    pub induced_drag_k: f64,
+    /// Maximum lift coefficient (stall).
+    pub cl_max: f64,
+    /// Maximum propulsion (shaft-to-air) power, W.
+    pub max_power_w: f64,
+    /// Air density, kg/m³.
+    pub air_density_kgpm3: f64,
+    /// Commanded airspeed in cruise and passes, m/s.
+    pub cruise_airspeed_mps: f64,
+    /// Bank limit, deg.
+    pub max_bank_deg: f64,
+    /// Airspeed response time constant, s.
+    pub airspeed_tau_s: f64,
+    /// Bank response time constant, s.
+    pub bank_tau_s: f64,
+    /// Altitude the energy controller holds with the motor (it never brakes: above it
+    /// the aircraft glides, so lift is kept), m above ground.
+    pub hold_altitude_m: f64,
+    /// Start position north, m.
+    pub start_north_m: f64,
+    /// Start position east, m.
+    pub start_east_m: f64,
+    /// Start height above ground, m.
+    pub start_altitude_m: f64,
+    /// Start heading, deg from north.
+    pub start_heading_deg: f64,
+}
+
+impl Default for AircraftConfig {
+    fn default() -> Self {
+        Self {
+            mass_kg: 2.5,
+            wing_area_m2: 0.6,
+            cd0: 0.02,
+            induced_drag_k: 0.028,
+            cl_max: 1.2,
+            max_power_w: 250.0,
+            air_density_kgpm3: 1.225,
+            cruise_airspeed_mps: 12.0,
+            max_bank_deg: 45.0,
+            airspeed_tau_s: 1.0,
+            bank_tau_s: 0.5,
+            hold_altitude_m: 300.0,
+            start_north_m: -150.0,
+            start_east_m: 0.0,
+            start_altitude_m: 300.0,
+            start_heading_deg: 0.0,
+        }
+    }
+}
+
+/// One thermal's initial state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ThermalConfig {
+    /// Centre north, m.
+    pub x_m: f64,
+    /// Centre east, m.
+    pub y_m: f64,
+    /// Drift north, m/s.
+    pub u_mps: f64,
+    /// Drift east, m/s.
+    pub v_mps: f64,
+    /// Mixing-layer thickness, m.
+    pub zi_m: f64,
+    /// Convective velocity scale, m/s.
+    pub wstar_mps: f64,
+    /// Gain on r2 (before the 10 m floor).
+    pub radius_gain: f64,
+    /// Gain on the updraft strength.
+    pub strength_gain: f64,
+}
+
+impl Default for ThermalConfig {
+    fn default() -> Self {
+        Self {
+            x_m: 0.0,
+            y_m: 0.0,
+            u_mps: 0.8,
+            v_mps: 0.4,
+            zi_m: 1401.0,
+            wstar_mps: 2.56,
+            radius_gain: 1.0,
+            strength_gain: 1.0,
+        }
+    }
+}
+
+/// The true thermal field.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ThermalFieldConfig {
+    /// Updraft model of the truth.
+    pub truth_model: UpdraftModel,
+    /// The region is a square of this side, centred on the origin, m; leaving it ends
+    /// the run. Its area is the sink's A.
+    pub region_size_m: f64,
+    /// Apply Allen's environmental sink (keeps the regional net flux near zero).
+    pub sink: bool,
+    /// Number of thermals N in the region for the sink (0: the number listed).
+    pub sink_thermal_count: u32,
+    /// Random walk of the drift velocity (direction and speed noise), m/s per √s.
+    pub drift_noise_mps_per_sqrt_s: f64,
+    /// Random walk of zi, m per √s.
+    pub zi_walk_m_per_sqrt_s: f64,
+    /// Random walk of w*, m/s per √s.
+    pub wstar_walk_mps_per_sqrt_s: f64,
+    /// Standard deviation of the scalar Gauss–Markov strength gain around 1.
+    pub gain_sigma: f64,
+    /// Correlation time of the strength gain, s.
+    pub gain_tau_s: f64,
+    /// Thermals (at most 4).
+    pub thermals: Vec<ThermalConfig>,
+}
+
+impl Default for ThermalFieldConfig {
+    fn default() -> Self {
+        Self {
+            truth_model: UpdraftModel::AllenReference,
+            region_size_m: 4000.0,
+            sink: true,
+            sink_thermal_count: 0,
+            drift_noise_mps_per_sqrt_s: 0.02,
+            zi_walk_m_per_sqrt_s: 0.5,
+            wstar_walk_mps_per_sqrt_s: 0.002,
+            gain_sigma: 0.1,
+            gain_tau_s: 60.0,
+            thermals: vec![ThermalConfig::default()],
+        }
+    }
+}
+
+/// Sensor noise preset.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum SensorPreset {
+    /// The paper's set-up: no added noise, no latency, no dropouts.
+    #[default]
+    Ideal,
+    /// Figures of a small UAV's autopilot (see [`SensorFigures::REALISTIC`]).
+    Realistic,
+}
+
+/// Sensor figures: the preset's, each overridable.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    pub preset: SensorPreset,
+    /// Horizontal position noise (σ), m.
+    pub position_sigma_m: Option<f64>,
+    /// Vertical position noise (σ), m.
+    pub altitude_sigma_m: Option<f64>,
+    /// Ground-velocity noise (σ) per horizontal axis, m/s.
+    pub velocity_sigma_mps: Option<f64>,
+    /// Vertical-speed noise (σ), m/s.
+    pub vertical_speed_sigma_mps: Option<f64>,
+    /// Airspeed noise (σ), m/s.
+    pub airspeed_sigma_mps: Option<f64>,
+    /// Body-x accelerometer noise (σ), m/s².
+    pub accel_sigma_mps2: Option<f64>,
+    /// Attitude noise (σ), deg.
+    pub attitude_sigma_deg: Option<f64>,
+    /// Propulsion power error (σ) as a fraction of the power.
+    pub power_error_frac: Option<f64>,
+    /// Drag-model error as a fraction of the drag (a fixed bias for the run).
+    pub drag_model_error_frac: Option<f64>,
+    /// Latency of every sensor message, plant ticks.
+    pub latency_ticks: Option<u32>,
+    /// Probability that a sensor message is dropped.
+    pub dropout_probability: Option<f64>,
+}
+
+/// Resolved sensor figures (preset plus overrides).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct SensorFigures {
+    pub position_sigma_m: f64,
+    pub altitude_sigma_m: f64,
+    pub velocity_sigma_mps: f64,
+    pub vertical_speed_sigma_mps: f64,
+    pub airspeed_sigma_mps: f64,
+    pub accel_sigma_mps2: f64,
+    pub attitude_sigma_deg: f64,
+    pub power_error_frac: f64,
+    pub drag_model_error_frac: f64,
+    pub latency_ticks: u32,
+    pub dropout_probability: f64,
+}
+
+impl SensorFigures {
+    /// No added noise (the paper).
+    pub const IDEAL: Self = Self {
+        position_sigma_m: 0.0,
+        altitude_sigma_m: 0.0,
+        velocity_sigma_mps: 0.0,
+        vertical_speed_sigma_mps: 0.0,
+        airspeed_sigma_mps: 0.0,
+        accel_sigma_mps2: 0.0,
+        attitude_sigma_deg: 0.0,
+        power_error_frac: 0.0,
+        drag_model_error_frac: 0.0,
+        latency_ticks: 0,
+        dropout_probability: 0.0,
+    };
+    /// A small UAV autopilot with GNSS, baro and a pitot: GNSS position 1.5 m,
+    /// GNSS/baro altitude 0.5 m, velocity 0.1 m/s, fused vertical speed 0.15 m/s,
+    /// airspeed 0.3 m/s, accelerometer 0.05 m/s², attitude 0.5°, power 3 %, drag
+    /// model 5 % off, 2 ticks (40 ms at 50 Hz) latency, 1 % dropouts.
+    pub const REALISTIC: Self = Self {
+        position_sigma_m: 1.5,
+        altitude_sigma_m: 0.5,
+        velocity_sigma_mps: 0.1,
+        vertical_speed_sigma_mps: 0.15,
+        airspeed_sigma_mps: 0.3,
+        accel_sigma_mps2: 0.05,
+        attitude_sigma_deg: 0.5,
+        power_error_frac: 0.03,
+        drag_model_error_frac: 0.05,
+        latency_ticks: 2,
+        dropout_probability: 0.01,
+    };
+}
+
+impl SensorConfig {
+    /// The preset's figures with this config's overrides applied.
+    pub fn figures(&self) -> SensorFigures {
+        let p = match self.preset {
+            SensorPreset::Ideal => SensorFigures::IDEAL,
+            SensorPreset::Realistic => SensorFigures::REALISTIC,
+        };
+        SensorFigures {
+            position_sigma_m: self.position_sigma_m.unwrap_or(p.position_sigma_m),
+            altitude_sigma_m: self.altitude_sigma_m.unwrap_or(p.altitude_sigma_m),
+            velocity_sigma_mps: self.velocity_sigma_mps.unwrap_or(p.velocity_sigma_mps),
+            vertical_speed_sigma_mps: self
+                .vertical_speed_sigma_mps
+                .unwrap_or(p.vertical_speed_sigma_mps),
+            airspeed_sigma_mps: self.airspeed_sigma_mps.unwrap_or(p.airspeed_sigma_mps),
+            accel_sigma_mps2: self.accel_sigma_mps2.unwrap_or(p.accel_sigma_mps2),
+            attitude_sigma_deg: self.attitude_sigma_deg.unwrap_or(p.attitude_sigma_deg),
+            power_error_frac: self.power_error_frac.unwrap_or(p.power_error_frac),
+            drag_model_error_frac: self
+                .drag_model_error_frac
+                .unwrap_or(p.drag_model_error_frac),
+            latency_ticks: self.latency_ticks.unwrap_or(p.latency_ticks),
+            dropout_probability: self.dropout_probability.unwrap_or(p.dropout_probability),
+        }
+    }
+}
+
+/// The four particle filters of the paper.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum FilterKind {
+    /// Bootstrap particle filter.
+    Pf,
+    /// Adaptive (augmented MCL) particle filter.
+    Apf,
+    /// Regularized particle filter.
+    Rpf,
+    /// Regularized adaptive particle filter: the paper's best.
+    #[default]
+    Rapf,
+}
+
+impl FilterKind {
+    pub const ALL: [FilterKind; 4] = [Self::Pf, Self::Apf, Self::Rpf, Self::Rapf];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Pf => "pf",
+            Self::Apf => "apf",
+            Self::Rpf => "rpf",
+            Self::Rapf => "rapf",
+        }
+    }
+    /// Code carried in [`crate::ThermalEstimate::estimator`].
+    pub fn code(self) -> u32 {
+        match self {
+            Self::Pf => crate::estimator_code::PF,
+            Self::Apf => crate::estimator_code::APF,
+            Self::Rpf => crate::estimator_code::RPF,
+            Self::Rapf => crate::estimator_code::RAPF,
+        }
+    }
+    pub fn is_adaptive(self) -> bool {
+        matches!(self, Self::Apf | Self::Rapf)
+    }
+    pub fn is_regularized(self) -> bool {
+        matches!(self, Self::Rpf | Self::Rapf)
+    }
+}
+
+impl fmt::Display for FilterKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for FilterKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s.to_ascii_lowercase())
+            .ok_or_else(|| format!("unknown filter kind {s:?}: expected pf, apf, rpf or rapf"))
+    }
+}
+
+/// The estimator and every tunable of MODEL.md.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterConfig {
+    pub kind: FilterKind,
+    /// Number of particles N.
+    pub particles: u32,
+    /// Filter update rate, Hz (the measurement arrives at the plant rate).
+    pub update_hz: f64,
+    /// Observation model h(x, y, p).
+    pub observation_model: UpdraftModel,
+    /// Regularization gain G on the optimal bandwidth: h = G · hopt.
+    pub regularization_gain: f64,
+    /// Slow average-likelihood filter rate α_slow (per update).
+    pub alpha_slow: f64,
+    /// Fast average-likelihood filter rate α_fast (per update).
+    pub alpha_fast: f64,
+    /// Drift-velocity change per update δdrift (σ of |ε|), m/s.
+    pub drift_sigma_mps: f64,
+    /// zi change per update δzi (σ), m.
+    pub zi_sigma_m: f64,
+    /// w* change per update δw* (σ), m/s.
+    pub wstar_sigma_mps: f64,
+    /// Observation noise σ = K1 |h| + K2: the relative part K1.
+    pub k1: f64,
+    /// Observation noise σ = K1 |h| + K2: the constant part K2, W.
+    pub k2_w: f64,
+    /// Radius of the disc around the aircraft in which particles are generated, m.
+    pub generation_radius_m: f64,
+    /// Mean of the zi Gamma prior, m.
+    pub zi_mean_m: f64,
+    /// Shape of the zi Gamma prior.
+    pub zi_gamma_shape: f64,
+    /// Mean of the w* Gamma prior, m/s.
+    pub wstar_mean_mps: f64,
+    /// Shape of the w* Gamma prior.
+    pub wstar_gamma_shape: f64,
+    /// Trust at or above which the estimate counts as locked.
+    pub lock_trust: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            kind: FilterKind::Rapf,
+            particles: 600,
+            update_hz: 5.0,
+            observation_model: UpdraftModel::AllenReference,
+            regularization_gain: 0.15,
+            alpha_slow: 0.05,
+            alpha_fast: 0.5,
+            drift_sigma_mps: 0.05,
+            zi_sigma_m: 5.0,
+            wstar_sigma_mps: 0.01,
+            k1: 0.5,
+            k2_w: 2.0,
+            generation_radius_m: 300.0,
+            zi_mean_m: 1401.0,
+            zi_gamma_shape: 8.0,
+            wstar_mean_mps: 2.56,
+            wstar_gamma_shape: 8.0,
+            lock_trust: 0.8,
+        }
+    }
+}
+
+/// Guidance modes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuidanceMode {
+    /// The paper's: random waypoints in a grid that moves with the target.
+    #[default]
+    RandomPasses,
+    /// Circle the estimated centre.
+    Centring,
+    /// Random passes until the estimate's trust is high, centring while it stays high.
+    Auto,
+}
+
+/// What the random-passes grid moves with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuidanceTarget {
+    /// The true thermal centre (the paper's set-up).
+    #[default]
+    Truth,
+    /// The estimated centre (what a real aircraft can do).
+    Estimate,
+}
+
+/// Soaring guidance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuidanceConfig {
+    pub mode: GuidanceMode,
+    pub target: GuidanceTarget,
+    /// Side of the square waypoint grid, m.
+    pub grid_size_m: f64,
+    /// A waypoint counts as reached within this distance, m.
+    pub waypoint_radius_m: f64,
+    /// Orbit radius for centring, m (0: chosen from r2 and the airframe).
+    pub orbit_radius_m: f64,
+    /// `auto` enters centring at this trust...
+    pub trust_enter: f64,
+    /// ...and leaves it below this one.
+    pub trust_exit: f64,
+}
+
+impl Default for GuidanceConfig {
+    fn default() -> Self {
+        Self {
+            mode: GuidanceMode::RandomPasses,
+            target: GuidanceTarget::Truth,
+            grid_size_m: 100.0,
+            waypoint_radius_m: 10.0,
+            orbit_radius_m: 0.0,
+            trust_enter: 0.8,
+            trust_exit: 0.5,
+        }
+    }
+}
+
+/// A scenario that could not be read or is invalid.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScenarioError {
+    /// Not valid TOML, a wrong type or an unknown key (toml's message names it).
+    Parse(String),
+    /// Values out of range, each naming its field.
+    Invalid(Vec<String>),
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Parse(m) => write!(f, "scenario is not valid: {m}"),
+            Self::Invalid(v) => {
+                write!(f, "scenario is not valid:")?;
+                for m in v {
+                    write!(f, "\n  - {m}")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// Collects range violations with their field paths.
+#[derive(Default)]
+struct Checker {
+    errors: Vec<String>,
+}
+
+impl Checker {
+    fn finite(&mut self, path: &str, v: f64) -> bool {
+        if v.is_finite() {
+            true
+        } else {
+            self.errors
+                .push(format!("{path} must be a finite number, got {v}"));
+            false
+        }
+    }
+    fn gt(&mut self, path: &str, v: f64, lo: f64) {
+        if self.finite(path, v) && v <= lo {
+            self.errors.push(format!("{path} must be > {lo}, got {v}"));
+        }
+    }
+    fn ge(&mut self, path: &str, v: f64, lo: f64) {
+        if self.finite(path, v) && v < lo {
+            self.errors.push(format!("{path} must be >= {lo}, got {v}"));
+        }
+    }
+    fn within(&mut self, path: &str, v: f64, lo: f64, hi: f64) {
+        if self.finite(path, v) && !(lo..=hi).contains(&v) {
+            self.errors
+                .push(format!("{path} must be in [{lo}, {hi}], got {v}"));
+        }
+    }
+    fn fail(&mut self, msg: String) {
+        self.errors.push(msg);
+    }
+}
+
+impl Scenario {
+    /// The embedded default scenario, as TOML.
+    pub fn default_toml() -> String {
+        let body =
+            toml::to_string_pretty(&Scenario::default()).expect("the default scenario serialises");
+        format!(
+            "# Updraft scenario: the embedded default, following the paper's simulation\n\
+             # (one drifting thermal, random passes in a 100 m grid moving with it,\n\
+             # RAPF with 600 particles at 5 Hz, ideal sensors). Every key is optional.\n\n{body}"
+        )
+    }
+
+    /// Parses and validates a scenario from TOML.
+    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads, parses and validates a scenario file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError::Parse(format!("cannot read {}: {e}", path.display())))?;
+        Self::from_toml(&text)
+    }
+
+    /// The scenario as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a scenario serialises")
+    }
+
+    /// Plant tick period, s.
+    pub fn plant_dt_s(&self) -> f64 {
+        1.0 / self.clock.plant_hz
+    }
+
+    /// Number of plant ticks in the run.
+    pub fn total_ticks(&self) -> u64 {
+        (self.duration_s * self.clock.plant_hz).round() as u64
+    }
+
+    /// Plant ticks per filter update (the filter rate is rounded to a whole divisor).
+    pub fn ticks_per_filter_update(&self) -> u64 {
+        ((self.clock.plant_hz / self.filter.update_hz).round() as u64).max(1)
+    }
+
+    /// Sim time of a tick, ns.
+    pub fn tick_time_ns(&self, tick: u64) -> u64 {
+        (tick as f64 * 1e9 / self.clock.plant_hz).round() as u64
+    }
+
+    /// Checks every value against its allowed range; names each offending field.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let mut c = Checker::default();
+        c.gt("duration_s", self.duration_s, 0.0);
+        if self.duration_s.is_finite() && self.duration_s > 1.0e6 {
+            c.fail(format!(
+                "duration_s must be <= 1000000, got {}",
+                self.duration_s
+            ));
+        }
+        c.ge("steady_state_start_s", self.steady_state_start_s, 0.0);
+        if self.steady_state_start_s >= self.duration_s {
+            c.fail(format!(
+                "steady_state_start_s must be < duration_s ({}), got {}",
+                self.duration_s, self.steady_state_start_s
+            ));
+        }
+
+        let k = &self.clock;
+        c.within("clock.plant_hz", k.plant_hz, 1.0, 1000.0);
+        if !(1..=50).contains(&k.command_latency_ticks) {
+            c.fail(format!(
+                "clock.command_latency_ticks must be in [1, 50], got {}",
+                k.command_latency_ticks
+            ));
+        }
+
+        let a = &self.aircraft;
+        c.within("aircraft.mass_kg", a.mass_kg, 0.05, 1000.0);
+        c.within("aircraft.wing_area_m2", a.wing_area_m2, 0.01, 50.0);
+        c.within("aircraft.cd0", a.cd0, 0.001, 0.5);
+        c.within("aircraft.induced_drag_k", a.induced_drag_k, 0.001, 1.0);
+        c.within("aircraft.cl_max", a.cl_max, 0.3, 3.0);
+        c.within("aircraft.max_power_w", a.max_power_w, 0.0, 100_000.0);
+        c.within("aircraft.air_density_kgpm3", a.air_density_kgpm3, 0.3, 1.5);
+        c.within(
+            "aircraft.cruise_airspeed_mps",
+            a.cruise_airspeed_mps,
+            3.0,
+            80.0,
+        );
+        c.within("aircraft.max_bank_deg", a.max_bank_deg, 5.0, 70.0);
+        c.within("aircraft.airspeed_tau_s", a.airspeed_tau_s, 0.05, 30.0);
+        c.within("aircraft.bank_tau_s", a.bank_tau_s, 0.05, 10.0);
+        c.within(
+            "aircraft.hold_altitude_m",
+            a.hold_altitude_m,
+            10.0,
+            10_000.0,
+        );
+        c.within(
+            "aircraft.start_altitude_m",
+            a.start_altitude_m,
+            1.0,
+            10_000.0,
+        );
+        c.finite("aircraft.start_north_m", a.start_north_m);
+        c.finite("aircraft.start_east_m", a.start_east_m);
+        c.finite("aircraft.start_heading_deg", a.start_heading_deg);
+        if a.wing_area_m2.is_finite() && a.mass_kg.is_finite() && a.cl_max.is_finite() {
+            let stall = (2.0 * a.mass_kg * 9.80665
+                / (a.air_density_kgpm3 * a.wing_area_m2 * a.cl_max))
+                .sqrt();
+            if a.cruise_airspeed_mps < 1.1 * stall {
+                c.fail(format!(
+                    "aircraft.cruise_airspeed_mps must be >= 1.1 × the stall speed ({:.1} m/s), got {}",
+                    1.1 * stall,
+                    a.cruise_airspeed_mps
+                ));
+            }
+        }
+
+        let f = &self.thermal_field;
+        c.within("thermal_field.region_size_m", f.region_size_m, 200.0, 1.0e6);
+        c.ge(
+            "thermal_field.drift_noise_mps_per_sqrt_s",
+            f.drift_noise_mps_per_sqrt_s,
+            0.0,
+        );
+        c.ge(
+            "thermal_field.zi_walk_m_per_sqrt_s",
+            f.zi_walk_m_per_sqrt_s,
+            0.0,
+        );
+        c.ge(
+            "thermal_field.wstar_walk_mps_per_sqrt_s",
+            f.wstar_walk_mps_per_sqrt_s,
+            0.0,
+        );
+        c.within("thermal_field.gain_sigma", f.gain_sigma, 0.0, 0.5);
+        c.gt("thermal_field.gain_tau_s", f.gain_tau_s, 0.0);
+        if f.thermals.len() > MAX_THERMALS {
+            c.fail(format!(
+                "thermal_field.thermals may hold at most {MAX_THERMALS} thermals, got {}",
+                f.thermals.len()
+            ));
+        }
+        let half = f.region_size_m / 2.0;
+        for (i, t) in f.thermals.iter().enumerate() {
+            let p = |k: &str| format!("thermal_field.thermals[{i}].{k}");
+            c.within(&p("x_m"), t.x_m, -half, half);
+            c.within(&p("y_m"), t.y_m, -half, half);
+            c.finite(&p("u_mps"), t.u_mps);
+            c.finite(&p("v_mps"), t.v_mps);
+            if t.u_mps.hypot(t.v_mps) > 6.0 {
+                c.fail(format!(
+                    "{} must be <= 6 m/s (Allen's drift cap), got {:.2}",
+                    p("drift speed (u_mps, v_mps)"),
+                    t.u_mps.hypot(t.v_mps)
+                ));
+            }
+            c.gt(&p("zi_m"), t.zi_m, 0.0);
+            c.within(&p("wstar_mps"), t.wstar_mps, 0.0, 10.0);
+            c.within(&p("radius_gain"), t.radius_gain, 0.1, 10.0);
+            c.within(&p("strength_gain"), t.strength_gain, 0.0, 10.0);
+        }
+        c.within("aircraft.start_north_m", a.start_north_m, -half, half);
+        c.within("aircraft.start_east_m", a.start_east_m, -half, half);
+
+        let s = self.sensors.figures();
+        c.ge("sensors.position_sigma_m", s.position_sigma_m, 0.0);
+        c.ge("sensors.altitude_sigma_m", s.altitude_sigma_m, 0.0);
+        c.ge("sensors.velocity_sigma_mps", s.velocity_sigma_mps, 0.0);
+        c.ge(
+            "sensors.vertical_speed_sigma_mps",
+            s.vertical_speed_sigma_mps,
+            0.0,
+        );
+        c.ge("sensors.airspeed_sigma_mps", s.airspeed_sigma_mps, 0.0);
+        c.ge("sensors.accel_sigma_mps2", s.accel_sigma_mps2, 0.0);
+        c.ge("sensors.attitude_sigma_deg", s.attitude_sigma_deg, 0.0);
+        c.within("sensors.power_error_frac", s.power_error_frac, 0.0, 1.0);
+        c.within(
+            "sensors.drag_model_error_frac",
+            s.drag_model_error_frac,
+            -0.9,
+            0.9,
+        );
+        if s.latency_ticks > 50 {
+            c.fail(format!(
+                "sensors.latency_ticks must be <= 50, got {}",
+                s.latency_ticks
+            ));
+        }
+        c.within(
+            "sensors.dropout_probability",
+            s.dropout_probability,
+            0.0,
+            0.9,
+        );
+
+        let p = &self.filter;
+        if !(1..=1_000_000).contains(&p.particles) {
+            c.fail(format!(
+                "filter.particles must be in [1, 1000000], got {}",
+                p.particles
+            ));
+        }
+        c.gt("filter.update_hz", p.update_hz, 0.0);
+        if p.update_hz.is_finite() && p.update_hz > k.plant_hz {
+            c.fail(format!(
+                "filter.update_hz must be <= clock.plant_hz ({}), got {}",
+                k.plant_hz, p.update_hz
+            ));
+        }
+        c.within(
+            "filter.regularization_gain",
+            p.regularization_gain,
+            0.0,
+            10.0,
+        );
+        c.within("filter.alpha_slow", p.alpha_slow, 0.0, 1.0);
+        c.within("filter.alpha_fast", p.alpha_fast, 0.0, 1.0);
+        if p.alpha_slow.is_finite() && p.alpha_fast.is_finite() && p.alpha_slow > p.alpha_fast {
+            c.fail(format!(
+                "filter.alpha_slow must be <= filter.alpha_fast ({}), got {}",
+                p.alpha_fast, p.alpha_slow
+            ));
+        }
+        c.ge("filter.drift_sigma_mps", p.drift_sigma_mps, 0.0);
+        c.ge("filter.zi_sigma_m", p.zi_sigma_m, 0.0);
+        c.ge("filter.wstar_sigma_mps", p.wstar_sigma_mps, 0.0);
+        c.ge("filter.k1", p.k1, 0.0);
+        c.gt("filter.k2_w", p.k2_w, 0.0);
+        c.gt("filter.generation_radius_m", p.generation_radius_m, 0.0);
+        c.gt("filter.zi_mean_m", p.zi_mean_m, 0.0);
+        c.gt("filter.zi_gamma_shape", p.zi_gamma_shape, 0.0);
+        c.gt("filter.wstar_mean_mps", p.wstar_mean_mps, 0.0);
+        c.gt("filter.wstar_gamma_shape", p.wstar_gamma_shape, 0.0);
+        c.within("filter.lock_trust", p.lock_trust, 0.0, 1.0);
+
+        let g = &self.guidance;
+        c.gt("guidance.grid_size_m", g.grid_size_m, 0.0);
+        c.gt("guidance.waypoint_radius_m", g.waypoint_radius_m, 0.0);
+        c.ge("guidance.orbit_radius_m", g.orbit_radius_m, 0.0);
+        c.within("guidance.trust_enter", g.trust_enter, 0.0, 1.0);
+        c.within("guidance.trust_exit", g.trust_exit, 0.0, 1.0);
+        if g.trust_exit > g.trust_enter {
+            c.fail(format!(
+                "guidance.trust_exit must be <= guidance.trust_enter ({}), got {}",
+                g.trust_enter, g.trust_exit
+            ));
+        }
+
+        if c.errors.is_empty() {
+            Ok(())
+        } else {
+            Err(ScenarioError::Invalid(c.errors))
+        }
+    }
+
+    /// Sets one key, addressed by its dotted path (`filter.particles`,
+    /// `thermal_field.thermals[0].zi_m`), from a TOML value written as text (`600`,
+    /// `"gaussian"`, `true`); then validates. Used by `--vary` and `--set`.
+    pub fn with_override(&self, key: &str, value: &str) -> Result<Scenario, ScenarioError> {
+        let mut root =
+            toml::Value::try_from(self).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+            Ok(mut t) => t.remove("v").expect("key v was just written"),
+            // A bare word such as `gaussian` is taken as a string.
+            Err(_) => toml::Value::String(value.to_string()),
+        };
+        let mut node = &mut root;
+        let parts: Vec<&str> = key.split('.').collect();
+        for (i, part) in parts.iter().enumerate() {
+            let (name, index) = match part.find('[') {
+                Some(b) if part.ends_with(']') => {
+                    let idx: usize = part[b + 1..part.len() - 1]
+                        .parse()
+                        .map_err(|_| ScenarioError::Parse(format!("bad index in key {key:?}")))?;
+                    (&part[..b], Some(idx))
+                }
+                _ => (*part, None),
+            };
+            let table = node
+                .as_table_mut()
+                .ok_or_else(|| ScenarioError::Parse(format!("{key:?}: {name} is not a section")))?;
+            if !table.contains_key(name) && !(i == parts.len() - 1 && index.is_none()) {
+                return Err(ScenarioError::Parse(format!(
+                    "unknown scenario key {key:?}"
+                )));
+            }
+            let last = i == parts.len() - 1;
+            if last && index.is_none() {
+                table.insert(name.to_string(), parsed);
+                break;
+            }
+            node = table.get_mut(name).expect("checked above");
+            if let Some(idx) = index {
+                let arr = node.as_array_mut().ok_or_else(|| {
+                    ScenarioError::Parse(format!("{key:?}: {name} is not a list"))
+                })?;
+                let len = arr.len();
+                node = arr.get_mut(idx).ok_or_else(|| {
+                    ScenarioError::Parse(format!("{key:?}: index {idx} out of range (len {len})"))
+                })?;
+                if last {
+                    *node = parsed;
+                    break;
+                }
+            }
+        }
+        let text = toml::to_string(&root).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        Scenario::from_toml(&text).map_err(|e| match e {
+            ScenarioError::Parse(m) => {
+                ScenarioError::Parse(format!("setting {key} = {value}: {m}"))
+            }
+            other => other,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_round_trips_and_validates() {
+        let text = Scenario::default_toml();
+        let s = Scenario::from_toml(&text).unwrap();
+        assert_eq!(s, Scenario::default());
+        assert_eq!(s.total_ticks(), 30_000);
+        assert_eq!(s.ticks_per_filter_update(), 10);
+    }
+
+    #[test]
+    fn empty_file_is_the_default() {
+        assert_eq!(Scenario::from_toml("").unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = Scenario::from_toml("[filter]\nparticels = 600\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("particels"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = Scenario::from_toml("[filter]\nparticles = \"many\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("particles"), "{e}");
+        let e = Scenario::from_toml("[filter]\nkind = \"kalman\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("kalman"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_names_field_and_range() {
+        let e = Scenario::from_toml("[[thermal_field.thermals]]\nzi_m = -3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("thermal_field.thermals[0].zi_m must be > 0, got -3"),
+            "{e}"
+        );
+        let e = Scenario::from_toml("[filter]\nalpha_fast = 1.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("filter.alpha_fast must be in [0, 1], got 1.5"),
+            "{e}"
+        );
+        let e = Scenario::from_toml("duration_s = nan\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("duration_s must be a finite number"), "{e}");
+    }
+
+    #[test]
+    fn too_many_thermals_refused() {
+        let mut s = Scenario::default();
+        s.thermal_field.thermals = vec![ThermalConfig::default(); MAX_THERMALS + 1];
+        assert!(s.validate().unwrap_err().to_string().contains("at most 4"));
+    }
+
+    #[test]
+    fn overrides_by_dotted_key() {
+        let s = Scenario::default();
+        let t = s.with_override("filter.particles", "2000").unwrap();
+        assert_eq!(t.filter.particles, 2000);
+        let t = s
+            .with_override("thermal_field.truth_model", "gaussian")
+            .unwrap();
+        assert_eq!(t.thermal_field.truth_model, UpdraftModel::Gaussian);
+        let t = s
+            .with_override("thermal_field.thermals[0].zi_m", "1800")
+            .unwrap();
+        assert_eq!(t.thermal_field.thermals[0].zi_m, 1800.0);
+        let t = s.with_override("sensors.latency_ticks", "3").unwrap();
+        assert_eq!(t.sensors.figures().latency_ticks, 3);
+        assert!(s.with_override("filter.nope", "1").is_err());
+        assert!(s.with_override("filter.particles", "0").is_err());
+        assert!(
+            s.with_override("thermal_field.thermals[3].zi_m", "1")
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn sensor_overrides_apply_over_preset() {
+        let mut c = SensorConfig {
+            preset: SensorPreset::Realistic,
+            ..Default::default()
+        };
+        assert_eq!(c.figures(), SensorFigures::REALISTIC);
+        c.airspeed_sigma_mps = Some(0.0);
+        assert_eq!(c.figures().airspeed_sigma_mps, 0.0);
+        assert_eq!(c.figures().position_sigma_m, 1.5);
+    }
+}
