@@ -206,6 +206,10 @@ pub mod estimator_code {
     pub const APF: u32 = 1;
     pub const RPF: u32 = 2;
     pub const RAPF: u32 = 3;
+    /// ArduSoar-style soaring EKF baseline.
+    pub const EKF: u32 = 4;
+    /// XCSoar-style lift-weighted centroid baseline.
+    pub const CENTROID: u32 = 5;
 }
 
 /// The estimator's belief after an update.
@@ -216,7 +220,8 @@ pub mod estimator_code {
 #[repr(C)]
 pub struct ThermalEstimate {
     pub header: Header,
-    /// Estimator kind, see [`estimator_code`] (0 PF, 1 APF, 2 RPF, 3 RAPF).
+    /// Estimator kind, see [`estimator_code`] (0 PF, 1 APF, 2 RPF, 3 RAPF, 4 EKF,
+    /// 5 centroid).
     pub estimator: u32,
     /// Number of particles (0 for non-particle estimators).
     pub particle_count: u32,
@@ -355,6 +360,51 @@ impl_has_header!(
     GuidanceCommand,
     Health
 );
+
+/// Bits of [`TickAck::flags`].
+pub mod ack_flags {
+    /// The plant's last word: every component has handled the last tick (or the run
+    /// was stopped); everyone may now exit. Its `header.tick` is one past the last tick.
+    pub const FINAL: u32 = 1;
+    /// Values of [`super::TickAck::end_reason`] in the final ack.
+    pub const END_STOPPED: u32 = 0;
+    pub const END_DURATION_REACHED: u32 = 1;
+    pub const END_GROUND_CONTACT: u32 = 2;
+    pub const END_LEFT_REGION: u32 = 3;
+}
+
+/// Lockstep control (topics [`crate::topics::tick_ack_topic`]): a component's
+/// acknowledgement that it has handled one plant tick, published after everything it
+/// published for that tick. Not recorded to MCAP: it is the bench's clock, not data.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
+)]
+#[type_name("updraft.TickAck.v1")]
+#[repr(C)]
+pub struct TickAck {
+    /// Sim time and number of the tick handled; `seq` is this ack stream's own.
+    pub header: Header,
+    /// Which component, see [`component_code`].
+    pub component: u32,
+    /// See [`ack_flags`].
+    pub flags: u32,
+    /// Messages published while handling the tick, per topic, indexed like
+    /// [`crate::topics::ALL_TOPICS`], so a consumer takes exactly those.
+    pub published: [u32; 8],
+    /// Wall-clock time of the acknowledgement, ns since the Unix epoch (not
+    /// deterministic; for latency figures only).
+    pub wall_time_ns: u64,
+    /// Plant, realtime clock: how late the tick started against its wall-clock
+    /// schedule, ns (0 in lockstep).
+    pub start_lateness_ns: u64,
+    /// Plant, realtime clock: 1 if every component had handled the tick the plant
+    /// needed (k − d) when tick k started and the start was less than 1 ms late.
+    pub on_time: u32,
+    /// The plant's final ack: why the run ended, see [`ack_flags`] `END_*`.
+    pub end_reason: u32,
+}
+
+impl_has_header!(TickAck);
 
 #[cfg(test)]
 mod tests {

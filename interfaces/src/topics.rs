@@ -58,6 +58,18 @@ pub fn validate_bus(bus: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// Lockstep control topic of one component's tick acknowledgements
+/// ([`crate::TickAck`]); `component` is its process name, e.g. `sim-plant`.
+/// Not one of [`ALL_TOPICS`]: it is not recorded.
+pub fn tick_ack_topic(component: &str) -> String {
+    format!("lockstep/ack/{component}")
+}
+
+/// Event service that wakes one component's process (iceoryx2 event, not pub/sub).
+pub fn wake_topic(component: &str) -> String {
+    format!("lockstep/wake/{component}")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,31 @@
+//! Updraft's physics: pure functions and plain data, no I/O, no IPC.
+//!
+//! - [`updraft`]: the Allen (2006) updraft model of one thermal (the MATLAB reference
+//!   function, the printed equations, a Gaussian variant), its gradient, and the
+//!   regional statistics. The particle filter's hot path.
+//! - [`field`]: the true thermal field the simulator flies through: thermals that
+//!   drift, whose `zi` and `w*` wander and whose strength is perturbed by a
+//!   Gauss–Markov gain, summed under one environmental sink.
+//! - [`airframe`]: a small electric motor glider's parabolic drag polar (lift, drag,
+//!   stall, sink rate).
+//! - [`energy`]: the aircraft energy equations: total energy, the air-mass energy rate
+//!   measured from on-board data, and the expected rate given a thermal hypothesis (the
+//!   observation model).
+//!
+//! Conventions (`MODEL.md`): SI units, carried in names (`_m`, `_mps`, `_w`, `_n`,
+//! `_kg`, `_rad`); the fixed frame is NED with the origin on the ground, `h = -z` is
+//! the height above ground; the updraft speed `w` is positive up (`Wz = -w`).
+#![deny(missing_docs)]
+
+pub mod airframe;
+pub mod energy;
+pub mod field;
+pub mod updraft;
+
+pub use airframe::{Airframe, G_MPS2};
+pub use energy::EnergyRateParts;
+pub use field::{FieldNoise, FieldSample, ThermalField, ThermalState};
+pub use updraft::{
+    RegionSink, ThermalGains, UpdraftError, UpdraftModel, UpdraftSample, allen_printed,
+    allen_reference, allen_reference_w, evaluate, gaussian, updraft_gradient,
+};
