@@ -903,7 +903,9 @@ impl Scenario {
             let table = node
                 .as_table_mut()
                 .ok_or_else(|| ScenarioError::Parse(format!("{key:?}: {name} is not a section")))?;
-            if !table.contains_key(name) && !(i == parts.len() - 1 && index.is_none()) {
+            let is_leaf = i == parts.len() - 1 && index.is_none();
+            // A new leaf key is inserted and then refused by `deny_unknown_fields`.
+            if !table.contains_key(name) && !is_leaf {
                 return Err(ScenarioError::Parse(format!(
                     "unknown scenario key {key:?}"
                 )));
