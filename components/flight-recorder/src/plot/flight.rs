@@ -1,0 +1,448 @@
+//! The flight log's own figures: the map (the paper's Fig. 6) and the time series (its
+//! Fig. 7), built from a [`FlightLog`]. A log without truth (a real flight) gets the
+//! same figures without the truth curves and the error panel, and says so.
+
+use std::path::{Path, PathBuf};
+
+use plotters::style::RGBColor;
+use updraft_interfaces::{EnergyRate, NavState, PlantTruth, ThermalEstimate, ThermalTruth};
+
+use super::{
+    ESTIMATE, MEASURED, MapPlot, Mark, Panel, PlotError, Series, TRUTH, VMarker, map_plot,
+    stacked_plot,
+};
+use crate::reader::FlightLog;
+use crate::record::ParticleCloud;
+
+const G_MPS2: f64 = 9.80665;
+/// Particle-cloud snapshots drawn on the map.
+const MAP_SNAPSHOTS: usize = 5;
+
+/// The truth sample for sim time `t_ns`: the last one at or before it (the truths are
+/// in time order; the first one if `t_ns` is earlier than all).
+pub fn truth_at(truths: &[PlantTruth], t_ns: u64) -> Option<&PlantTruth> {
+    if truths.is_empty() {
+        return None;
+    }
+    let i = truths.partition_point(|t| t.header.sim_time_ns <= t_ns);
+    Some(&truths[i.saturating_sub(1)])
+}
+
+/// The true thermal an estimate is scored against: of the truth's valid thermals, the
+/// one nearest to the estimated centre (the definition of `updraft_pipeline::summary`,
+/// so the plotted error is the summarised one).
+pub fn scored_thermal<'a>(e: &ThermalEstimate, t: &'a PlantTruth) -> Option<&'a ThermalTruth> {
+    let n = (t.thermal_count as usize).min(t.thermals.len());
+    let (ex, ey) = (e.state_mean[0], e.state_mean[1]);
+    if !(ex.is_finite() && ey.is_finite()) {
+        return None;
+    }
+    t.thermals[..n].iter().min_by(|a, b| {
+        (a.x_m - ex)
+            .hypot(a.y_m - ey)
+            .total_cmp(&(b.x_m - ex).hypot(b.y_m - ey))
+    })
+}
+
+/// The thermal the aircraft is in: the truth's `nearest_thermal` (index checked).
+pub fn target_thermal(t: &PlantTruth) -> Option<&ThermalTruth> {
+    let n = (t.thermal_count as usize).min(t.thermals.len());
+    if n == 0 {
+        return None;
+    }
+    t.thermals.get((t.nearest_thermal as usize).min(n - 1))
+}
+
+/// Horizontal distance between the estimated centre and the scored thermal's centre, m.
+pub fn localization_error_m(e: &ThermalEstimate, t: &PlantTruth) -> Option<f64> {
+    let th = scored_thermal(e, t)?;
+    let d = (e.state_mean[0] - th.x_m).hypot(e.state_mean[1] - th.y_m);
+    d.is_finite().then_some(d)
+}
+
+/// What the figures are drawn from.
+#[derive(Debug, Clone, Default)]
+pub struct FlightData {
+    pub title: String,
+    pub steady_state_start_s: Option<f64>,
+    pub truths: Vec<PlantTruth>,
+    pub navs: Vec<NavState>,
+    pub energies: Vec<EnergyRate>,
+    pub estimates: Vec<ThermalEstimate>,
+    pub clouds: Vec<ParticleCloud>,
+}
+
+impl FlightData {
+    /// Everything the figures need from the log (messages that do not decode are
+    /// skipped; the reader's warnings say why).
+    pub fn from_log(log: &FlightLog) -> Self {
+        let scenario = log.scenario().ok();
+        let title = match &scenario {
+            Some(s) => format!(
+                "{} — {} {} particles, seed {}",
+                s.name,
+                s.filter.kind.name().to_uppercase(),
+                s.filter.particles,
+                s.seed
+            ),
+            None => "flight log".to_string(),
+        };
+        Self {
+            title,
+            steady_state_start_s: scenario.map(|s| s.steady_state_start_s),
+            truths: log.read_sorted::<PlantTruth>(),
+            navs: log.read_sorted::<NavState>(),
+            energies: log.read_sorted::<EnergyRate>(),
+            estimates: log.read_sorted::<ThermalEstimate>(),
+            clouds: log.read_sorted::<ParticleCloud>(),
+        }
+    }
+
+    pub fn has_truth(&self) -> bool {
+        !self.truths.is_empty()
+    }
+}
+
+fn t_s(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+/// Light orange to dark purple, `f` in 0..1 (earlier snapshots lighter).
+fn snapshot_color(f: f64) -> RGBColor {
+    let f = f.clamp(0.0, 1.0);
+    let lerp = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
+    RGBColor(lerp(250.0, 90.0), lerp(180.0, 20.0), lerp(60.0, 130.0))
+}
+
+/// The map: aircraft track, true and estimated centre tracks, particle-cloud snapshots,
+/// the final true and estimated r2 circles.
+pub fn map_figure(d: &FlightData) -> MapPlot {
+    let mut series = Vec::new();
+    let track: Vec<(f64, f64)> = if d.has_truth() {
+        d.truths
+            .iter()
+            .map(|t| (t.position_ned_m[1], t.position_ned_m[0]))
+            .collect()
+    } else {
+        d.navs
+            .iter()
+            .map(|n| (n.position_ned_m[1], n.position_ned_m[0]))
+            .collect()
+    };
+    // Particle clouds first, so the tracks are drawn over them.
+    let n = d.clouds.len();
+    let picks: Vec<usize> = if n <= MAP_SNAPSHOTS {
+        (0..n).collect()
+    } else {
+        (0..MAP_SNAPSHOTS)
+            .map(|k| k * (n - 1) / (MAP_SNAPSHOTS - 1))
+            .collect()
+    };
+    for (k, &i) in picks.iter().enumerate() {
+        let c = &d.clouds[i];
+        let f = if picks.len() > 1 {
+            k as f64 / (picks.len() - 1) as f64
+        } else {
+            1.0
+        };
+        series.push(
+            Series::line(
+                format!("particles at t = {:.0} s", c.header.sim_time_s()),
+                c.particles.iter().map(|p| (p.y_m, p.x_m)).collect(),
+                snapshot_color(f),
+            )
+            .with_mark(Mark::Dots)
+            .with_width(2),
+        );
+    }
+    series.push(
+        Series::line(
+            if d.has_truth() {
+                "aircraft track"
+            } else {
+                "aircraft track (nav)"
+            },
+            track.clone(),
+            RGBColor(110, 110, 110),
+        )
+        .with_width(1),
+    );
+    series.push(
+        Series::line(
+            "estimated centre",
+            d.estimates
+                .iter()
+                .map(|e| (e.state_mean[1], e.state_mean[0]))
+                .collect(),
+            ESTIMATE,
+        )
+        .with_width(2),
+    );
+    if d.has_truth() {
+        let count = d
+            .truths
+            .iter()
+            .map(|t| t.thermal_count as usize)
+            .max()
+            .unwrap_or(0);
+        for k in 0..count.min(updraft_interfaces::MAX_THERMALS) {
+            let pts: Vec<(f64, f64)> = d
+                .truths
+                .iter()
+                .filter(|t| (t.thermal_count as usize) > k)
+                .map(|t| (t.thermals[k].y_m, t.thermals[k].x_m))
+                .collect();
+            let name = if count > 1 {
+                format!("true centre, thermal {k}")
+            } else {
+                "true centre".to_string()
+            };
+            series.push(Series::line(name, pts, TRUTH).with_width(3));
+        }
+    }
+    if let (Some(first), Some(last)) = (track.first(), track.last()) {
+        series.push(
+            Series::line("aircraft start", vec![*first], RGBColor(0, 0, 0))
+                .with_mark(Mark::Dots)
+                .with_width(7),
+        );
+        series.push(
+            Series::line("aircraft end", vec![*last], RGBColor(0, 158, 115))
+                .with_mark(Mark::Dots)
+                .with_width(7),
+        );
+    }
+    let mut circles = Vec::new();
+    if let Some(th) = d.truths.last().and_then(target_thermal) {
+        circles.push((
+            th.y_m,
+            th.x_m,
+            th.r2_m,
+            format!("true r2 = {:.0} m (end)", th.r2_m),
+            TRUTH,
+        ));
+    }
+    if let Some(e) = d.estimates.last() {
+        circles.push((
+            e.state_mean[1],
+            e.state_mean[0],
+            e.r2_m,
+            format!("estimated r2 = {:.0} m (end)", e.r2_m),
+            ESTIMATE,
+        ));
+    }
+    MapPlot {
+        title: format!("Map: {}", d.title),
+        series,
+        circles,
+        size_px: (1300, 1200),
+    }
+}
+
+/// The time-series panels: localization error, Ėa measured vs predicted, r2, zi, w*,
+/// strength, trust (estimate against truth where the log has it).
+pub fn timeseries_panels(d: &FlightData) -> Vec<Panel> {
+    let truth = d.has_truth();
+    let est_t = |f: fn(&ThermalEstimate) -> f64| -> Vec<(f64, f64)> {
+        d.estimates
+            .iter()
+            .map(|e| (t_s(e.header.sim_time_ns), f(e)))
+            .collect()
+    };
+    let truth_t = |f: fn(&ThermalTruth, &PlantTruth) -> f64| -> Vec<(f64, f64)> {
+        d.truths
+            .iter()
+            .filter_map(|t| target_thermal(t).map(|th| (t_s(t.header.sim_time_ns), f(th, t))))
+            .collect()
+    };
+    let pair = |label: &str, e: Vec<(f64, f64)>, t: Vec<(f64, f64)>| {
+        let mut s = vec![Series::line("estimate", e, ESTIMATE)];
+        if truth {
+            s.insert(0, Series::line("truth", t, TRUTH).with_width(3));
+        }
+        Panel::new(label, s)
+    };
+    let mut panels = Vec::new();
+    if truth {
+        let err: Vec<(f64, f64)> = d
+            .estimates
+            .iter()
+            .map(|e| {
+                let t = truth_at(&d.truths, e.header.sim_time_ns);
+                (
+                    t_s(e.header.sim_time_ns),
+                    t.and_then(|t| localization_error_m(e, t))
+                        .unwrap_or(f64::NAN),
+                )
+            })
+            .collect();
+        let mut p = Panel::new(
+            "localization error (m)",
+            vec![Series::line(
+                "|estimated − true centre|",
+                err.clone(),
+                ESTIMATE,
+            )],
+        );
+        if let Some(start) = d.steady_state_start_s {
+            let ss: Vec<f64> = err
+                .iter()
+                .filter(|(t, v)| *t >= start && v.is_finite())
+                .map(|p| p.1)
+                .collect();
+            if !ss.is_empty() {
+                let mean = ss.iter().sum::<f64>() / ss.len() as f64;
+                p.note = Some(format!("steady state (t ≥ {start:.0} s): mean {mean:.1} m"));
+            }
+        }
+        let hi = err
+            .iter()
+            .map(|p| p.1)
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        p.y_range = Some((0.0, (hi * 1.08).max(1.0)));
+        panels.push(p);
+    }
+    let mut ea = Vec::new();
+    if !d.energies.is_empty() {
+        ea.push(
+            Series::line(
+                "Ėa measured (energy/rate)",
+                d.energies
+                    .iter()
+                    .map(|e| (t_s(e.header.sim_time_ns), e.energy_rate_w))
+                    .collect(),
+                MEASURED,
+            )
+            .with_width(1),
+        );
+    }
+    ea.push(Series::line(
+        "Ėa predicted by the filter",
+        est_t(|e| e.predicted_energy_rate_w),
+        ESTIMATE,
+    ));
+    if truth {
+        ea.push(
+            Series::line(
+                "Ėa ideal (truth)",
+                d.truths
+                    .iter()
+                    .map(|t| (t_s(t.header.sim_time_ns), t.expected_energy_rate_w))
+                    .collect(),
+                TRUTH,
+            )
+            .with_mark(Mark::Dashed),
+        );
+    }
+    panels.push(Panel::new("air-mass energy rate Ėa (W)", ea));
+    panels.push(pair(
+        "outer radius r2 (m)",
+        est_t(|e| e.r2_m),
+        truth_t(|th, _| th.r2_m),
+    ));
+    panels.push(pair(
+        "mixing layer zi (m)",
+        est_t(|e| e.state_mean[4]),
+        truth_t(|th, _| th.zi_m),
+    ));
+    panels.push(pair(
+        "convective velocity w* (m/s)",
+        est_t(|e| e.state_mean[5]),
+        truth_t(|th, _| th.wstar_mps),
+    ));
+    panels.push(pair(
+        "strength m·g·wc (W)",
+        est_t(|e| e.strength_w),
+        truth_t(|th, t| t.mass_kg * G_MPS2 * th.wc_mps),
+    ));
+    let mut trust = Panel::new(
+        "trust (0–1)",
+        vec![
+            Series::line("trust", est_t(|e| e.trust), ESTIMATE),
+            Series::line(
+                "locked",
+                est_t(|e| if e.locked { 1.0 } else { 0.0 }),
+                RGBColor(0, 158, 115),
+            )
+            .with_mark(Mark::Dashed)
+            .with_width(1),
+        ],
+    );
+    trust.y_range = Some((-0.05, 1.05));
+    panels.push(trust);
+    if !truth {
+        if let Some(p) = panels.first_mut() {
+            p.note = Some("no truth in this log (real flight): estimates only".to_string());
+        }
+    }
+    panels
+}
+
+/// The figures of a flight log written into `out_dir`: `map.{png,svg}` and
+/// `timeseries.{png,svg}`. Returns the files written.
+pub fn flight_plots(log: &FlightLog, out_dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    let d = FlightData::from_log(log);
+    flight_plots_from(&d, out_dir)
+}
+
+/// As [`flight_plots`], from data already extracted.
+pub fn flight_plots_from(d: &FlightData, out_dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    let mut files = map_plot(&out_dir.join("map"), &map_figure(d))?;
+    let markers: Vec<VMarker> = d
+        .steady_state_start_s
+        .map(|s| VMarker {
+            x: s,
+            label: "steady state →".into(),
+        })
+        .into_iter()
+        .collect();
+    files.extend(stacked_plot(
+        &out_dir.join("timeseries"),
+        &format!("Time series: {}", d.title),
+        "sim time (s)",
+        &timeseries_panels(d),
+        &markers,
+        1500,
+    )?);
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn truth_lookup_takes_the_last_sample_at_or_before() {
+        let mk = |ns| {
+            let mut t = PlantTruth::default();
+            t.header.sim_time_ns = ns;
+            t
+        };
+        let ts = vec![mk(0), mk(20), mk(40)];
+        assert_eq!(truth_at(&ts, 25).unwrap().header.sim_time_ns, 20);
+        assert_eq!(truth_at(&ts, 40).unwrap().header.sim_time_ns, 40);
+        assert_eq!(truth_at(&ts, 99).unwrap().header.sim_time_ns, 40);
+        assert!(truth_at(&[], 5).is_none());
+    }
+
+    #[test]
+    fn error_is_to_the_thermal_nearest_the_estimate() {
+        let mut t = PlantTruth::default();
+        t.thermal_count = 2;
+        t.thermals[0].x_m = 300.0;
+        t.thermals[1].x_m = 30.0;
+        t.thermals[1].y_m = 40.0;
+        let mut e = ThermalEstimate::default();
+        assert_eq!(localization_error_m(&e, &t), Some(50.0));
+        t.thermal_count = 99; // corrupt count: clamped to the array (whose zeros win)
+        assert_eq!(localization_error_m(&e, &t), Some(0.0));
+        t.thermal_count = 0;
+        assert_eq!(localization_error_m(&e, &t), None);
+        t.thermal_count = 1;
+        e.state_mean[0] = f64::NAN;
+        assert_eq!(localization_error_m(&e, &t), None);
+        t.nearest_thermal = 7; // corrupt index: clamped
+        assert_eq!(target_thermal(&t).unwrap().x_m, 300.0);
+    }
+}

@@ -1,0 +1,687 @@
+//! Reading a flight log back: channels, schemas, counts, time range, the run's metadata
+//! and typed access to each topic.
+//!
+//! The reader never trusts the file. It walks the records from the start (MCAP's linear
+//! reader), decompresses each chunk on its own and keeps whatever it could read: a file
+//! whose recorder was killed (no summary, a cut-off last chunk), a damaged chunk in the
+//! middle, unknown channels or a missing topic give a partial log and a warning in
+//! [`FlightLog::warnings`], never a panic. Only a file that is not MCAP at all (or
+//! cannot be read) is an error.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::marker::PhantomData;
+use std::path::Path;
+
+use mcap::records::{Record, op};
+use mcap::sans_io::{LinearReadEvent, LinearReader as SansIoReader, LinearReaderOptions};
+use updraft_interfaces::{Scenario, topics};
+
+use crate::record::Recordable;
+use crate::writer::{
+    KEY_SCENARIO_TOML, KEY_VERSION, LossReport, METADATA_LOSSES, METADATA_RUN, SequenceTracker,
+};
+
+/// One channel of the file, with what was read of it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelInfo {
+    pub id: u16,
+    pub topic: String,
+    pub message_encoding: String,
+    /// Empty when the channel has no schema.
+    pub schema_name: String,
+    pub schema_encoding: String,
+    /// The schema text (lossy UTF-8).
+    pub schema: String,
+    /// Messages read on this channel.
+    pub message_count: u64,
+    /// Smallest and largest `log_time` read, ns.
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
+}
+
+impl ChannelInfo {
+    /// Mean message rate over the channel's own time span, Hz (None below 2 messages
+    /// or for a zero span).
+    pub fn rate_hz(&self) -> Option<f64> {
+        let (a, b) = (self.first_log_time_ns?, self.last_log_time_ns?);
+        if self.message_count < 2 || b <= a {
+            return None;
+        }
+        Some((self.message_count - 1) as f64 / ((b - a) as f64 * 1e-9))
+    }
+}
+
+/// A message as stored: its channel, times and payload bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawMessage {
+    pub channel_id: u16,
+    /// MCAP `sequence` (the low 32 bits of the header's `seq` for our files).
+    pub sequence: u32,
+    /// Sim time for our files, ns.
+    pub log_time_ns: u64,
+    /// Wall time for our files, ns.
+    pub publish_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+/// Why a file could not be opened at all.
+#[derive(Debug)]
+pub enum LogError {
+    /// The file could not be read.
+    Io(String, std::io::Error),
+    /// The bytes are not an MCAP file.
+    NotMcap(String),
+}
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io(p, e) => write!(f, "cannot read {p}: {e}"),
+            Self::NotMcap(why) => write!(f, "not an MCAP file: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for LogError {}
+
+/// Why one message could not be decoded into its type.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecodeError {
+    pub topic: String,
+    pub log_time_ns: u64,
+    pub reason: String,
+}
+
+impl fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "cannot decode a {} message at log time {} ns: {}",
+            self.topic, self.log_time_ns, self.reason
+        )
+    }
+}
+
+impl std::error::Error for DecodeError {}
+
+/// A decoded message with its record times.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stamped<T> {
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
+    pub msg: T,
+}
+
+/// Every message of one topic that decoded, and what did not.
+#[derive(Debug, Clone)]
+pub struct TopicRead<T> {
+    pub messages: Vec<T>,
+    pub decode_errors: u64,
+    /// The first decode error, for the user.
+    pub first_error: Option<DecodeError>,
+}
+
+/// A flight log read into memory.
+#[derive(Debug, Clone, Default)]
+pub struct FlightLog {
+    channels: Vec<ChannelInfo>,
+    messages: Vec<RawMessage>,
+    metadata: BTreeMap<String, BTreeMap<String, String>>,
+    warnings: Vec<String>,
+    complete: bool,
+    file_size: usize,
+}
+
+impl FlightLog {
+    /// Reads the whole file. Errors only if it cannot be read or is not MCAP.
+    pub fn open(path: &Path) -> Result<Self, LogError> {
+        let bytes = std::fs::read(path).map_err(|e| LogError::Io(path.display().to_string(), e))?;
+        Self::from_bytes(&bytes)
+    }
+
+    /// Reads an MCAP file held in memory (see the module docs for what is tolerated).
+    pub fn from_bytes(buf: &[u8]) -> Result<Self, LogError> {
+        if buf.len() < mcap::MAGIC.len() || &buf[..mcap::MAGIC.len()] != mcap::MAGIC {
+            return Err(LogError::NotMcap(if buf.is_empty() {
+                "the file is empty".to_string()
+            } else {
+                "it does not start with the MCAP magic bytes".to_string()
+            }));
+        }
+        let mut log = FlightLog {
+            file_size: buf.len(),
+            ..Default::default()
+        };
+        let mut acc = Accumulator::default();
+        let mut data_end = false;
+        let mut cut_off = false;
+        let mut bad_chunks = 0u64;
+        let mut first_chunk_error = None;
+        // Top level: records whole, chunks not opened; every record length is bounded by
+        // the file's size.
+        let top = LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_emit_chunks(true)
+            .with_record_length_limit(buf.len());
+        let walked = for_each_record(buf, top, |opcode, body| {
+            if opcode == op::CHUNK {
+                // A chunk is decoded on its own: a damaged one loses only itself.
+                match read_chunk(body) {
+                    Ok(staged) => acc.merge(staged),
+                    Err(e) => {
+                        first_chunk_error.get_or_insert(e);
+                        bad_chunks += 1;
+                    }
+                }
+                return true;
+            }
+            if opcode == op::DATA_END {
+                data_end = true;
+                return false;
+            }
+            // A record that does not parse is skipped like a damaged chunk.
+            match mcap::parse_record(opcode, body) {
+                Ok(r) => acc.take(r),
+                Err(e) => {
+                    first_chunk_error.get_or_insert(e.to_string());
+                    bad_chunks += 1;
+                }
+            }
+            true
+        });
+        if let Err(e) = walked {
+            cut_off = true;
+            log.warnings.push(format!(
+                "the file is cut off or damaged ({e}); kept the {} messages read before \
+                 that point (was the recorder killed?)",
+                acc.messages.len()
+            ));
+        }
+        if bad_chunks > 0 {
+            log.warnings.push(format!(
+                "{bad_chunks} damaged chunk(s) or record(s) skipped (first: {})",
+                first_chunk_error.unwrap_or_default()
+            ));
+        }
+        // Complete = the data section ended properly and the footer and end magic exist.
+        log.complete = data_end && mcap::read::footer(buf).is_ok();
+        if !data_end && !cut_off {
+            log.warnings.push(
+                "the file ends without its summary (the recorder did not finish it: \
+                 killed?); everything before the cut was read"
+                    .to_string(),
+            );
+        } else if data_end && !log.complete {
+            log.warnings.push(
+                "the summary section at the end of the file is damaged; all data was read"
+                    .to_string(),
+            );
+        }
+        acc.finish(&mut log);
+        Ok(log)
+    }
+
+    /// Channels in id order, with message counts and time ranges as read.
+    pub fn channels(&self) -> &[ChannelInfo] {
+        &self.channels
+    }
+
+    /// The first channel on `topic`.
+    pub fn channel(&self, topic: &str) -> Option<&ChannelInfo> {
+        self.channels.iter().find(|c| c.topic == topic)
+    }
+
+    /// Messages read, all channels.
+    pub fn message_count(&self) -> u64 {
+        self.messages.len() as u64
+    }
+
+    /// Messages read on `topic` (all channels of that topic).
+    pub fn topic_count(&self, topic: &str) -> u64 {
+        self.channels
+            .iter()
+            .filter(|c| c.topic == topic)
+            .map(|c| c.message_count)
+            .sum()
+    }
+
+    /// Smallest and largest log time of any message, ns.
+    pub fn time_range_ns(&self) -> Option<(u64, u64)> {
+        let first = self
+            .channels
+            .iter()
+            .filter_map(|c| c.first_log_time_ns)
+            .min()?;
+        let last = self
+            .channels
+            .iter()
+            .filter_map(|c| c.last_log_time_ns)
+            .max()?;
+        Some((first, last))
+    }
+
+    /// Every metadata record, by name (a repeated name: the last one wins).
+    pub fn metadata(&self) -> &BTreeMap<String, BTreeMap<String, String>> {
+        &self.metadata
+    }
+
+    /// The scenario TOML recorded by the run.
+    pub fn scenario_toml(&self) -> Option<&str> {
+        self.metadata
+            .get(METADATA_RUN)?
+            .get(KEY_SCENARIO_TOML)
+            .map(String::as_str)
+    }
+
+    /// The recorded scenario, parsed and validated.
+    pub fn scenario(&self) -> Result<Scenario, String> {
+        let text = self
+            .scenario_toml()
+            .ok_or("the log holds no scenario (metadata record `updraft`)")?;
+        Scenario::from_toml(text).map_err(|e| format!("the log's scenario is invalid: {e}"))
+    }
+
+    /// Software version that recorded the file.
+    pub fn software_version(&self) -> Option<&str> {
+        self.metadata
+            .get(METADATA_RUN)?
+            .get(KEY_VERSION)
+            .map(String::as_str)
+    }
+
+    /// The recorder's loss counts (None if the recorder did not finish the file, or the
+    /// record is damaged; the reason is in the error).
+    pub fn losses(&self) -> Result<LossReport, String> {
+        let m = self.metadata.get(METADATA_LOSSES).ok_or(
+            "the log holds no loss counts (metadata record `updraft.losses`, written when \
+             the recorder finishes the file)",
+        )?;
+        LossReport::from_metadata(m)
+    }
+
+    /// Loss counts recomputed from the header sequence numbers found in the file (per
+    /// topic, and per component on `health`), the way the recorder counts them. For a
+    /// file the recorder did not finish (no [`Self::losses`]), or a foreign one.
+    /// `written` is what was read; messages without a readable header are `rejected`.
+    pub fn sequence_report(&self) -> LossReport {
+        #[derive(serde::Deserialize)]
+        struct Probe {
+            header: updraft_interfaces::Header,
+            #[serde(default)]
+            component: u32,
+        }
+        let mut trackers: BTreeMap<(String, u32), SequenceTracker> = BTreeMap::new();
+        let mut report = LossReport::default();
+        for c in &self.channels {
+            report.per_topic.entry(c.topic.clone()).or_default();
+        }
+        for m in &self.messages {
+            let Some(c) = self.channel_by_id(m.channel_id) else {
+                continue;
+            };
+            let entry = report.per_topic.entry(c.topic.clone()).or_default();
+            match serde_json::from_slice::<Probe>(&m.data) {
+                Ok(p) => {
+                    entry.written += 1;
+                    let key = if c.topic == topics::HEALTH {
+                        p.component
+                    } else {
+                        0
+                    };
+                    trackers
+                        .entry((c.topic.clone(), key))
+                        .or_default()
+                        .observe(p.header.seq);
+                }
+                Err(_) => {
+                    entry.received += 1;
+                    entry.rejected += 1;
+                }
+            }
+        }
+        for ((topic, _), t) in trackers {
+            let c = t.counts();
+            let e = report.per_topic.entry(topic).or_default();
+            e.received += c.received;
+            e.lost += c.lost;
+            e.duplicates += c.duplicates;
+            e.reordered += c.reordered;
+        }
+        report
+    }
+
+    /// Problems met while reading, for the user.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// Whether the file was finished (data end, summary, footer and end magic).
+    pub fn is_complete(&self) -> bool {
+        self.complete
+    }
+
+    /// File size, bytes.
+    pub fn file_size(&self) -> usize {
+        self.file_size
+    }
+
+    /// Whether the log holds plant truth (a simulated run; a real flight has none).
+    pub fn has_truth(&self) -> bool {
+        self.topic_count(topics::PLANT_TRUTH) > 0
+    }
+
+    /// Messages of `topic` in file order.
+    pub fn raw_messages<'a>(&'a self, topic: &str) -> impl Iterator<Item = &'a RawMessage> + 'a {
+        let ids: Vec<u16> = self
+            .channels
+            .iter()
+            .filter(|c| c.topic == topic)
+            .map(|c| c.id)
+            .collect();
+        self.messages
+            .iter()
+            .filter(move |m| ids.contains(&m.channel_id))
+    }
+
+    /// The channel of a raw message.
+    pub fn channel_by_id(&self, id: u16) -> Option<&ChannelInfo> {
+        self.channels.iter().find(|c| c.id == id)
+    }
+
+    /// Typed messages of `T`'s topic in file order, with their record times.
+    pub fn messages<T: Recordable>(&self) -> Messages<'_, T> {
+        let ids = self
+            .channels
+            .iter()
+            .filter(|c| c.topic == T::TOPIC)
+            .map(|c| (c.id, c.message_encoding == "json"))
+            .collect();
+        Messages {
+            log: self,
+            ids,
+            next: 0,
+            _t: PhantomData,
+        }
+    }
+
+    /// The messages of `T`'s topic that decode, in header sim-time order (a foreign or
+    /// reordered file may interleave them; the order of equal times is kept).
+    pub fn read_sorted<T: Recordable>(&self) -> Vec<T> {
+        let mut v = self.read_all::<T>().messages;
+        v.sort_by_key(|m| m.header().sim_time_ns);
+        v
+    }
+
+    /// All messages of `T`'s topic that decode; counts those that do not.
+    pub fn read_all<T: Recordable>(&self) -> TopicRead<T> {
+        let mut out = TopicRead {
+            messages: Vec::new(),
+            decode_errors: 0,
+            first_error: None,
+        };
+        for m in self.messages::<T>() {
+            match m {
+                Ok(s) => out.messages.push(s.msg),
+                Err(e) => {
+                    out.decode_errors += 1;
+                    out.first_error.get_or_insert(e);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Iterator of [`FlightLog::messages`].
+pub struct Messages<'a, T> {
+    log: &'a FlightLog,
+    /// Channel ids of the topic, and whether each is JSON.
+    ids: Vec<(u16, bool)>,
+    next: usize,
+    _t: PhantomData<T>,
+}
+
+impl<T: Recordable> Iterator for Messages<'_, T> {
+    type Item = Result<Stamped<T>, DecodeError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(m) = self.log.messages.get(self.next) {
+            self.next += 1;
+            let Some(&(_, json)) = self.ids.iter().find(|(id, _)| *id == m.channel_id) else {
+                continue;
+            };
+            let err = |reason: String| DecodeError {
+                topic: T::TOPIC.to_string(),
+                log_time_ns: m.log_time_ns,
+                reason,
+            };
+            if !json {
+                return Some(Err(
+                    err("the channel's message encoding is not json".into()),
+                ));
+            }
+            return Some(
+                serde_json::from_slice::<T>(&m.data)
+                    .map(|msg| Stamped {
+                        log_time_ns: m.log_time_ns,
+                        publish_time_ns: m.publish_time_ns,
+                        msg,
+                    })
+                    .map_err(|e| err(e.to_string())),
+            );
+        }
+        None
+    }
+}
+
+/// Feeds `buf` to a sans-io MCAP reader and calls `f(opcode, body)` per record until
+/// `f` returns false or the data ends; an error means the data is cut off or damaged.
+fn for_each_record(
+    buf: &[u8],
+    opts: LinearReaderOptions,
+    mut f: impl FnMut(u8, &[u8]) -> bool,
+) -> Result<(), mcap::McapError> {
+    let mut r = SansIoReader::new_with_options(opts);
+    let mut rest = buf;
+    while let Some(ev) = r.next_event() {
+        match ev? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(rest.len());
+                r.insert(n).copy_from_slice(&rest[..n]);
+                r.notify_read(n);
+                rest = &rest[n..];
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                if !f(opcode, data) {
+                    break;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Decodes one chunk record body into its records. Its declared sizes are checked first
+/// (the decompressor allocates them), every inner record is bounded by the declared
+/// uncompressed size, and the CRC is checked.
+fn read_chunk(body: &[u8]) -> Result<Accumulator, String> {
+    let header = match mcap::parse_record(op::CHUNK, body).map_err(|e| e.to_string())? {
+        Record::Chunk { header, .. } => header,
+        _ => return Err("not a chunk".into()),
+    };
+    plausible_chunk(&header)?;
+    // The chunk alone, as a record stream: opcode, length, body.
+    let mut one = Vec::with_capacity(body.len() + 9);
+    one.push(op::CHUNK);
+    one.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    one.extend_from_slice(body);
+    let limit = usize::try_from(header.uncompressed_size)
+        .unwrap_or(usize::MAX)
+        .max(body.len());
+    let opts = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_validate_chunk_crcs(true)
+        .with_record_length_limit(limit);
+    let mut staged = Accumulator::default();
+    let mut bad = None;
+    for_each_record(&one, opts, |opcode, inner| {
+        match mcap::parse_record(opcode, inner) {
+            Ok(r) => {
+                staged.take(r);
+                true
+            }
+            Err(e) => {
+                bad = Some(e.to_string());
+                false
+            }
+        }
+    })
+    .map_err(|e| e.to_string())?;
+    match bad {
+        Some(e) => Err(e),
+        None => Ok(staged),
+    }
+}
+
+/// Largest uncompressed chunk accepted, bytes.
+const MAX_CHUNK_BYTES: u64 = 1 << 30;
+/// Largest compression ratio accepted beyond the first 64 MiB (zstd on JSON reaches
+/// 10–50; 1024 leaves room for foreign files of very repetitive data).
+const MAX_CHUNK_RATIO: u64 = 1024;
+
+fn plausible_chunk(h: &mcap::records::ChunkHeader) -> Result<(), String> {
+    let u = h.uncompressed_size;
+    let limit =
+        MAX_CHUNK_BYTES.min((64 << 20).max(h.compressed_size.saturating_mul(MAX_CHUNK_RATIO)));
+    if u > limit {
+        return Err(format!(
+            "a chunk declares {u} uncompressed bytes for {} compressed (damaged header)",
+            h.compressed_size
+        ));
+    }
+    if h.compression.is_empty() && u != h.compressed_size {
+        return Err("an uncompressed chunk whose two sizes differ (damaged header)".into());
+    }
+    Ok(())
+}
+
+#[derive(Debug, Clone)]
+struct SchemaRec {
+    name: String,
+    encoding: String,
+    data: String,
+}
+
+#[derive(Debug, Clone)]
+struct ChannelRec {
+    topic: String,
+    schema_id: u16,
+    message_encoding: String,
+}
+
+/// Records gathered while reading (per chunk first, so a damaged chunk adds nothing).
+#[derive(Default)]
+struct Accumulator {
+    schemas: BTreeMap<u16, SchemaRec>,
+    channels: BTreeMap<u16, ChannelRec>,
+    messages: Vec<RawMessage>,
+    metadata: Vec<(String, BTreeMap<String, String>)>,
+}
+
+impl Accumulator {
+    fn take(&mut self, r: Record<'_>) {
+        match r {
+            Record::Schema { header, data } => {
+                self.schemas.entry(header.id).or_insert(SchemaRec {
+                    name: header.name,
+                    encoding: header.encoding,
+                    data: String::from_utf8_lossy(&data).into_owned(),
+                });
+            }
+            Record::Channel(c) => {
+                self.channels.entry(c.id).or_insert(ChannelRec {
+                    topic: c.topic,
+                    schema_id: c.schema_id,
+                    message_encoding: c.message_encoding,
+                });
+            }
+            Record::Message { header, data } => self.messages.push(RawMessage {
+                channel_id: header.channel_id,
+                sequence: header.sequence,
+                log_time_ns: header.log_time,
+                publish_time_ns: header.publish_time,
+                data: data.into_owned(),
+            }),
+            Record::Metadata(m) => self.metadata.push((m.name, m.metadata)),
+            _ => {}
+        }
+    }
+
+    fn merge(&mut self, o: Accumulator) {
+        for (k, v) in o.schemas {
+            self.schemas.entry(k).or_insert(v);
+        }
+        for (k, v) in o.channels {
+            self.channels.entry(k).or_insert(v);
+        }
+        self.messages.extend(o.messages);
+        self.metadata.extend(o.metadata);
+    }
+
+    fn finish(self, log: &mut FlightLog) {
+        let mut infos: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
+        for (id, c) in &self.channels {
+            let schema = self.schemas.get(&c.schema_id);
+            if c.schema_id != 0 && schema.is_none() {
+                log.warnings.push(format!(
+                    "channel {id} ({}) names schema {} which the file does not hold",
+                    c.topic, c.schema_id
+                ));
+            }
+            infos.insert(
+                *id,
+                ChannelInfo {
+                    id: *id,
+                    topic: c.topic.clone(),
+                    message_encoding: c.message_encoding.clone(),
+                    schema_name: schema.map(|s| s.name.clone()).unwrap_or_default(),
+                    schema_encoding: schema.map(|s| s.encoding.clone()).unwrap_or_default(),
+                    schema: schema.map(|s| s.data.clone()).unwrap_or_default(),
+                    message_count: 0,
+                    first_log_time_ns: None,
+                    last_log_time_ns: None,
+                },
+            );
+        }
+        let mut orphans = 0u64;
+        let mut messages = Vec::with_capacity(self.messages.len());
+        for m in self.messages {
+            let Some(c) = infos.get_mut(&m.channel_id) else {
+                orphans += 1;
+                continue;
+            };
+            c.message_count += 1;
+            c.first_log_time_ns = Some(
+                c.first_log_time_ns
+                    .map_or(m.log_time_ns, |t| t.min(m.log_time_ns)),
+            );
+            c.last_log_time_ns = Some(
+                c.last_log_time_ns
+                    .map_or(m.log_time_ns, |t| t.max(m.log_time_ns)),
+            );
+            messages.push(m);
+        }
+        if orphans > 0 {
+            log.warnings.push(format!(
+                "{orphans} message(s) on channels the file never defines were skipped"
+            ));
+        }
+        for (name, m) in self.metadata {
+            log.metadata.insert(name, m);
+        }
+        log.channels = infos.into_values().collect();
+        log.messages = messages;
+    }
+}

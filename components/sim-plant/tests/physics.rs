@@ -1,0 +1,174 @@
+//! The plant's physics against its definitions: energy bookkeeping, and a straight
+//! pass through a stationary thermal read back through the sensors and the energy
+//! estimator.
+
+use updraft_energy_estimator::EnergyEstimator;
+use updraft_interfaces::{GuidanceCommand, Scenario, ThermalConfig, streams};
+use updraft_models::{G_MPS2, RegionSink, ThermalGains, UpdraftModel};
+use updraft_sensor_bridge::SensorBridge;
+use updraft_sim_plant::{EndReason, Plant};
+
+fn command(bank_rad: f64, va: f64) -> GuidanceCommand {
+    GuidanceCommand {
+        bank_cmd_rad: bank_rad,
+        airspeed_cmd_mps: va,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn no_thermal_no_motor_loses_exactly_the_drag_work() {
+    let mut s = Scenario::default();
+    s.thermal_field.thermals.clear();
+    s.aircraft.max_power_w = 0.0;
+    s.aircraft.start_altitude_m = 400.0;
+    let mut p = Plant::new(&s, streams::derive_seed(s.seed, streams::PLANT)).unwrap();
+    let first = p.step(None).unwrap();
+    let mut last = first;
+    let dt = s.plant_dt_s();
+    let m = s.aircraft.mass_kg;
+    // Explicit Euler adds exactly ½ m (dVa/dt)² Δt² per step (the kinetic-energy
+    // cross term); sum it from the published airspeed rates to account for it.
+    let mut euler_j = 0.0;
+    // Turns and speed changes so that kinetic and potential energy both move.
+    for k in 1..=6000u64 {
+        let t = k as f64 * 0.02;
+        let c = command(0.5 * (t / 7.0).sin(), 12.0 + 3.0 * (t / 11.0).sin());
+        euler_j += 0.5 * m * (last.airspeed_rate_mps2 * dt).powi(2);
+        last = p.step(Some(&c)).unwrap();
+        assert_eq!(last.power_w, 0.0);
+        assert_eq!(last.wind_ned_mps, [0.0; 3]);
+    }
+    let lost = first.total_energy_j - last.total_energy_j;
+    let drag = p.drag_work_j();
+    let err = lost - drag;
+    eprintln!(
+        "energy lost {lost:.4} J, drag work {drag:.4} J, difference {err:.3e} J, Euler term {euler_j:.3e} J"
+    );
+    assert!(drag > 1000.0, "drag work {drag}");
+    // Integration tolerance: the difference is the Euler term, < 1e-4 of the drag work...
+    assert!(err.abs() < 1e-4 * drag, "difference {err} J");
+    // ...and exactly it, up to rounding.
+    assert!((err + euler_j).abs() < 1e-6, "residual {} J", err + euler_j);
+}
+
+#[test]
+fn straight_pass_reproduces_the_updraft_profile_in_the_measurement() {
+    let mut s = Scenario::default();
+    s.thermal_field.thermals = vec![ThermalConfig {
+        u_mps: 0.0,
+        v_mps: 0.0,
+        ..Default::default()
+    }];
+    let f = &mut s.thermal_field;
+    f.drift_noise_mps_per_sqrt_s = 0.0;
+    f.zi_walk_m_per_sqrt_s = 0.0;
+    f.wstar_walk_mps_per_sqrt_s = 0.0;
+    f.gain_sigma = 0.0;
+    s.aircraft.start_north_m = -300.0;
+    let mut plant = Plant::new(&s, 1).unwrap();
+    let mut sensors = SensorBridge::new(&s, 2);
+    let mut energy = EnergyEstimator::new(&s);
+    let m = s.aircraft.mass_kg;
+    let sink = Some(RegionSink::new(1.0, 4000.0 * 4000.0).unwrap());
+    let c = command(0.0, 12.0);
+    let (mut worst, mut peak_meas, mut peak_model) = (0.0f64, 0.0f64, 0.0f64);
+    let mut samples = 0;
+    for k in 0..3000u64 {
+        let truth = plant.step(Some(&c)).unwrap();
+        let out = sensors.step(&truth);
+        let Some(e) = energy.step(
+            k,
+            truth.header.sim_time_ns,
+            out.nav.as_ref(),
+            out.air.as_ref(),
+        ) else {
+            continue;
+        };
+        let [x, y, z] = truth.position_ned_m;
+        let r = x.hypot(y);
+        let model = updraft_models::evaluate(
+            UpdraftModel::AllenReference,
+            r,
+            -z,
+            1401.0,
+            2.56,
+            ThermalGains::UNIT,
+            sink,
+        );
+        let expected_w = m * G_MPS2 * model.w_mps;
+        if r < 250.0 {
+            worst = worst.max((e.energy_rate_w - expected_w).abs());
+            samples += 1;
+        }
+        peak_meas = peak_meas.max(e.energy_rate_w);
+        peak_model = peak_model.max(expected_w);
+        // The truth's own observation model agrees too (it adds the small gradient term).
+        assert!((e.energy_rate_w - truth.expected_energy_rate_w).abs() < 3.0);
+        if x > 300.0 {
+            break;
+        }
+    }
+    eprintln!(
+        "pass: {samples} samples within 250 m, worst |Ėa − m g w| = {worst:.3} W, peak {peak_meas:.1} W vs model {peak_model:.1} W"
+    );
+    assert!(samples > 1500);
+    assert!(peak_model > 50.0);
+    assert!(worst < 0.05 * peak_model, "worst {worst} W");
+    assert!((peak_meas - peak_model).abs() < 0.02 * peak_model);
+}
+
+#[test]
+fn ground_contact_and_leaving_the_region_end_the_run() {
+    let mut s = Scenario::default();
+    s.aircraft.max_power_w = 0.0;
+    s.aircraft.start_altitude_m = 20.0;
+    s.thermal_field.thermals.clear();
+    let mut p = Plant::new(&s, 1).unwrap();
+    let mut reason = None;
+    for _ in 0..100_000 {
+        if let Err(r) = p.step(None) {
+            reason = Some(r);
+            break;
+        }
+    }
+    assert_eq!(reason, Some(EndReason::GroundContact));
+
+    let mut s = Scenario::default();
+    s.thermal_field.region_size_m = 400.0;
+    s.thermal_field.thermals.clear();
+    let mut p = Plant::new(&s, 1).unwrap();
+    let mut reason = None;
+    for _ in 0..100_000 {
+        if let Err(r) = p.step(None) {
+            reason = Some(r);
+            break;
+        }
+    }
+    assert_eq!(reason, Some(EndReason::LeftRegion));
+}
+
+#[test]
+fn motor_holds_the_altitude_and_non_finite_commands_are_rejected() {
+    let mut s = Scenario::default();
+    s.thermal_field.thermals.clear();
+    let mut p = Plant::new(&s, 1).unwrap();
+    let mut bad = command(f64::NAN, 12.0);
+    bad.airspeed_cmd_mps = f64::INFINITY;
+    let mut last = p.step(None).unwrap();
+    for k in 0..3000 {
+        let c = if k == 100 { bad } else { command(0.4, 14.0) };
+        last = p.step(Some(&c)).unwrap();
+    }
+    assert_eq!(p.rejected_commands(), 1);
+    let h = -last.position_ned_m[2];
+    assert!((h - 300.0).abs() < 1.0, "height {h}");
+    assert!(
+        (last.airspeed_mps - 14.0).abs() < 0.05,
+        "{}",
+        last.airspeed_mps
+    );
+    assert!((last.roll_rad - 0.4).abs() < 1e-3);
+    // Level turn: the motor supplies the drag power.
+    assert!((last.power_w - last.airspeed_mps * last.drag_n).abs() < 0.5);
+}

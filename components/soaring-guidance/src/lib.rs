@@ -1,0 +1,473 @@
+//! Soaring guidance: what the autopilot is asked to do, tick by tick.
+//!
+//! A plain seeded core ([`Guidance`]): it takes the tick's [`NavState`] (where the
+//! autopilot thinks it is), the [`ThermalEstimate`] when one arrives, and — only in the
+//! paper's set-up, `random-passes` with `target = truth` — the [`PlantTruth`] for the
+//! true thermal centre; it returns one [`GuidanceCommand`] per tick (bank and airspeed
+//! demands for the autopilot).
+//!
+//! Modes (`guidance.mode`):
+//! - `random-passes` (the paper): waypoints drawn uniformly in a square grid of side
+//!   `grid_size_m` centred on the target (true or estimated centre) and moving with
+//!   it, so the aircraft crosses the thermal in random directions. A waypoint is
+//!   replaced when reached (within `waypoint_radius_m`) or after
+//!   [`WAYPOINT_TIMEOUT_S`] (a waypoint inside the turn circle could otherwise be
+//!   orbited for ever).
+//! - `centring`: circle the estimated centre, clockwise (right bank), at the radius
+//!   that maximises the expected climb rate `w(R) - sink(R)` over the estimate's
+//!   thermal at the aircraft's height (updraft from the filter's observation model,
+//!   sink from the airframe's polar at the bank `atan(Va² / (g R))`), unless
+//!   `orbit_radius_m` fixes it.
+//! - `auto`: random passes until the estimate's trust reaches `trust_enter`, centring
+//!   while it stays at or above `trust_exit`, back to passes when it drops.
+//!
+//! Lateral law: the demanded course `ψd` (to the waypoint, or the orbit's tangent with
+//! a radial correction) gives a turn-rate demand `K (ψd − ψ)`, K = [`HEADING_GAIN_PER_S`],
+//! turned into a coordinated bank `atan(Va ψ̇ / g)` (plus the orbit's feed-forward),
+//! limited to `aircraft.max_bank_deg`.
+
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use updraft_interfaces::{
+    GuidanceCommand, GuidanceMode, GuidanceTarget, Header, NavState, PlantTruth, Scenario,
+    ThermalEstimate, UpdraftModel as ScenarioModel, guidance_code,
+};
+use updraft_models::{G_MPS2, ThermalGains, UpdraftModel};
+
+/// A waypoint not reached within this time is replaced, s.
+pub const WAYPOINT_TIMEOUT_S: f64 = 30.0;
+/// Course-error gain of the lateral law, 1/s.
+pub const HEADING_GAIN_PER_S: f64 = 1.0;
+/// Gain of the orbit's radial correction: the course turns by `atan(k (d − R) / R)`.
+pub const ORBIT_RADIAL_GAIN: f64 = 2.0;
+/// Bank margin kept below the bank limit when choosing the orbit radius, deg (room for
+/// the radial correction).
+pub const ORBIT_BANK_MARGIN_DEG: f64 = 8.0;
+
+/// The guidance core.
+#[derive(Debug, Clone)]
+pub struct Guidance {
+    mode: GuidanceMode,
+    target_kind: GuidanceTarget,
+    grid_size_m: f64,
+    waypoint_radius_m: f64,
+    fixed_orbit_radius_m: f64,
+    trust_enter: f64,
+    trust_exit: f64,
+    cruise_airspeed_mps: f64,
+    max_bank_rad: f64,
+    observation_model: UpdraftModel,
+    airframe: SinkPolar,
+    dt_s: f64,
+    rng: Pcg64Mcg,
+    /// Waypoint offset from the grid centre, north/east, m.
+    offset_ne_m: Option<[f64; 2]>,
+    waypoint_age_s: f64,
+    /// Latest estimate received.
+    estimate: Option<ThermalEstimate>,
+    /// Orbit radius chosen for the latest estimate, m.
+    orbit_radius_m: f64,
+    centring: bool,
+    last_nav: Option<NavState>,
+    last_truth_centre: Option<[f64; 2]>,
+    seq: u64,
+    rejected_inputs: u64,
+}
+
+/// The airframe's sink rate in a coordinated turn, from the parabolic polar.
+#[derive(Debug, Clone, Copy)]
+struct SinkPolar {
+    mass_kg: f64,
+    wing_area_m2: f64,
+    rho: f64,
+    cd0: f64,
+    k: f64,
+}
+
+impl SinkPolar {
+    /// Still-air sink rate at airspeed `va` and bank `phi`, m/s (positive down).
+    fn sink_mps(&self, va: f64, phi: f64) -> f64 {
+        let q = 0.5 * self.rho * va * va;
+        let cl = self.mass_kg * G_MPS2 / (phi.cos() * q * self.wing_area_m2);
+        let cd = self.cd0 + self.k * cl * cl;
+        q * self.wing_area_m2 * cd * va / (self.mass_kg * G_MPS2)
+    }
+}
+
+fn convert_model(m: ScenarioModel) -> UpdraftModel {
+    match m {
+        ScenarioModel::AllenReference => UpdraftModel::AllenReference,
+        ScenarioModel::AllenPrinted => UpdraftModel::AllenPrinted,
+        ScenarioModel::Gaussian => UpdraftModel::Gaussian,
+    }
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let mut x = a % std::f64::consts::TAU;
+    if x > std::f64::consts::PI {
+        x -= std::f64::consts::TAU;
+    } else if x < -std::f64::consts::PI {
+        x += std::f64::consts::TAU;
+    }
+    x
+}
+
+fn finite_nav(n: &NavState) -> bool {
+    n.position_ned_m.iter().all(|v| v.is_finite())
+        && n.velocity_ned_mps.iter().all(|v| v.is_finite())
+        && n.euler_rad.iter().all(|v| v.is_finite())
+}
+
+impl Guidance {
+    /// Builds the core from the scenario; `seed` is
+    /// `streams::derive_seed(scenario.seed, streams::GUIDANCE)`.
+    pub fn new(scenario: &Scenario, seed: u64) -> Self {
+        let g = &scenario.guidance;
+        let a = &scenario.aircraft;
+        Self {
+            mode: g.mode,
+            target_kind: g.target,
+            grid_size_m: g.grid_size_m,
+            waypoint_radius_m: g.waypoint_radius_m,
+            fixed_orbit_radius_m: g.orbit_radius_m,
+            trust_enter: g.trust_enter,
+            trust_exit: g.trust_exit,
+            cruise_airspeed_mps: a.cruise_airspeed_mps,
+            max_bank_rad: a.max_bank_deg.to_radians(),
+            observation_model: convert_model(scenario.filter.observation_model),
+            airframe: SinkPolar {
+                mass_kg: a.mass_kg,
+                wing_area_m2: a.wing_area_m2,
+                rho: a.air_density_kgpm3,
+                cd0: a.cd0,
+                k: a.induced_drag_k,
+            },
+            dt_s: scenario.plant_dt_s(),
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            offset_ne_m: None,
+            waypoint_age_s: 0.0,
+            estimate: None,
+            orbit_radius_m: 0.0,
+            centring: g.mode == GuidanceMode::Centring,
+            last_nav: None,
+            last_truth_centre: None,
+            seq: 0,
+            rejected_inputs: 0,
+        }
+    }
+
+    /// Inputs rejected so far (non-finite navigation state or estimate).
+    pub fn rejected_inputs(&self) -> u64 {
+        self.rejected_inputs
+    }
+
+    /// Whether the core is currently centring.
+    pub fn is_centring(&self) -> bool {
+        self.centring
+    }
+
+    /// The orbit radius the core would fly now, m (0 before any estimate).
+    pub fn orbit_radius_m(&self) -> f64 {
+        self.orbit_radius_m
+    }
+
+    /// Handles one tick. `nav`: the tick's navigation state (`None` after a dropout: the
+    /// last one is reused); `estimate`: a new estimate, if the filter produced one this
+    /// tick; `truth`: the tick's plant truth, read only for the true thermal centre when
+    /// `target = truth`. Returns the command for the tick `tick` at `sim_time_ns`.
+    pub fn step(
+        &mut self,
+        tick: u64,
+        sim_time_ns: u64,
+        nav: Option<&NavState>,
+        truth: Option<&PlantTruth>,
+        estimate: Option<&ThermalEstimate>,
+    ) -> GuidanceCommand {
+        if let Some(n) = nav {
+            if finite_nav(n) {
+                self.last_nav = Some(*n);
+            } else {
+                self.rejected_inputs += 1;
+            }
+        }
+        if let Some(e) = estimate {
+            let ok = e.state_mean.iter().all(|v| v.is_finite())
+                && e.trust.is_finite()
+                && e.r2_m.is_finite();
+            if ok {
+                self.estimate = Some(*e);
+                self.choose_orbit_radius();
+            } else {
+                self.rejected_inputs += 1;
+            }
+        }
+        if let Some(t) = truth
+            && t.thermal_count > 0
+        {
+            let th = &t.thermals[(t.nearest_thermal as usize).min(t.thermal_count as usize - 1)];
+            if th.x_m.is_finite() && th.y_m.is_finite() {
+                self.last_truth_centre = Some([th.x_m, th.y_m]);
+            }
+        }
+        self.update_mode();
+
+        let header = Header {
+            sim_time_ns,
+            tick,
+            seq: self.seq,
+        };
+        self.seq += 1;
+        let mut cmd = GuidanceCommand {
+            header,
+            mode: if self.centring {
+                guidance_code::CENTRING
+            } else {
+                guidance_code::RANDOM_PASSES
+            },
+            bank_cmd_rad: 0.0,
+            airspeed_cmd_mps: self.cruise_airspeed_mps,
+            target_ne_m: [0.0; 2],
+            orbit_radius_m: 0.0,
+        };
+        let Some(nav) = self.last_nav else {
+            return cmd; // nothing known yet: wings level at cruise speed
+        };
+        let pos = [nav.position_ned_m[0], nav.position_ned_m[1]];
+        let vel = [nav.velocity_ned_mps[0], nav.velocity_ned_mps[1]];
+        let psi = nav.euler_rad[2];
+        let va = self.cruise_airspeed_mps;
+        let (course_d, feed_forward_rate) = if self.centring {
+            let e = self.estimate.expect("centring only with an estimate");
+            let c = [e.state_mean[0], e.state_mean[1]];
+            let r = self.orbit_radius_m;
+            cmd.target_ne_m = c;
+            cmd.orbit_radius_m = r;
+            let dn = pos[0] - c[0];
+            let de = pos[1] - c[1];
+            let d = dn.hypot(de);
+            let bearing = de.atan2(dn); // from centre to aircraft
+            // Clockwise orbit: tangent course = bearing + 90°; fly inwards when outside.
+            let corr = (ORBIT_RADIAL_GAIN * (d - r) / r).atan();
+            let course = bearing + std::f64::consts::FRAC_PI_2 + corr;
+            (course, va / r)
+        } else {
+            let centre = self.grid_centre(pos);
+            if self.offset_ne_m.is_none() {
+                self.new_waypoint();
+            }
+            let mut off = self.offset_ne_m.expect("just drawn");
+            let mut wp = [centre[0] + off[0], centre[1] + off[1]];
+            let reached = (wp[0] - pos[0]).hypot(wp[1] - pos[1]) <= self.waypoint_radius_m;
+            if reached || self.waypoint_age_s >= WAYPOINT_TIMEOUT_S {
+                self.new_waypoint();
+                off = self.offset_ne_m.expect("just drawn");
+                wp = [centre[0] + off[0], centre[1] + off[1]];
+            }
+            self.waypoint_age_s += self.dt_s;
+            cmd.target_ne_m = wp;
+            ((wp[1] - pos[1]).atan2(wp[0] - pos[0]), 0.0)
+        };
+        // Heading: the ground course when moving, else the nav yaw.
+        let heading = if vel[0].hypot(vel[1]) > 1.0 {
+            vel[1].atan2(vel[0])
+        } else {
+            psi
+        };
+        let err = wrap_pi(course_d - heading);
+        let rate = feed_forward_rate + HEADING_GAIN_PER_S * err;
+        let bank = (va * rate / G_MPS2).atan();
+        cmd.bank_cmd_rad = bank.clamp(-self.max_bank_rad, self.max_bank_rad);
+        cmd
+    }
+
+    fn grid_centre(&self, pos: [f64; 2]) -> [f64; 2] {
+        match self.target_kind {
+            GuidanceTarget::Truth => self.last_truth_centre,
+            GuidanceTarget::Estimate => self.estimate.map(|e| [e.state_mean[0], e.state_mean[1]]),
+        }
+        .unwrap_or(pos)
+    }
+
+    fn new_waypoint(&mut self) {
+        let half = self.grid_size_m / 2.0;
+        let n = self.rng.random_range(-half..=half);
+        let e = self.rng.random_range(-half..=half);
+        self.offset_ne_m = Some([n, e]);
+        self.waypoint_age_s = 0.0;
+    }
+
+    fn update_mode(&mut self) {
+        let trust = self.estimate.map(|e| e.trust);
+        self.centring = match (self.mode, trust) {
+            (GuidanceMode::RandomPasses, _) | (_, None) => false,
+            (GuidanceMode::Centring, Some(_)) => true,
+            (GuidanceMode::Auto, Some(t)) => {
+                if self.centring {
+                    t >= self.trust_exit
+                } else {
+                    t >= self.trust_enter
+                }
+            }
+        };
+        if self.centring {
+            // Restart passes with a fresh waypoint when we come back to them.
+            self.offset_ne_m = None;
+        }
+    }
+
+    /// Orbit radius for the latest estimate: the fixed one, or the best expected climb
+    /// over a search of radii between the tightest turn the bank limit (less a margin)
+    /// allows and 1.5 r2.
+    fn choose_orbit_radius(&mut self) {
+        let va = self.cruise_airspeed_mps;
+        let bank_max = (self.max_bank_rad - ORBIT_BANK_MARGIN_DEG.to_radians()).max(0.1);
+        let r_min = va * va / (G_MPS2 * bank_max.tan());
+        if self.fixed_orbit_radius_m > 0.0 {
+            self.orbit_radius_m = self.fixed_orbit_radius_m.max(r_min);
+            return;
+        }
+        let Some(e) = self.estimate else { return };
+        let h = self.last_nav.map(|n| -n.position_ned_m[2]).unwrap_or(0.0);
+        let zi = e.state_mean[4].max(1.0);
+        let wstar = e.state_mean[5].max(0.0);
+        let r2 = if e.r2_m > 0.0 { e.r2_m } else { 50.0 };
+        let r_max = (1.5 * r2).max(r_min);
+        const STEPS: usize = 24;
+        let mut best = (f64::NEG_INFINITY, r_min);
+        for i in 0..=STEPS {
+            let r = r_min + (r_max - r_min) * i as f64 / STEPS as f64;
+            let w = updraft_models::evaluate(
+                self.observation_model,
+                r,
+                h,
+                zi,
+                wstar,
+                ThermalGains::UNIT,
+                None,
+            )
+            .w_mps;
+            let phi = (va * va / (G_MPS2 * r)).atan();
+            let climb = w - self.airframe.sink_mps(va, phi);
+            if climb > best.0 {
+                best = (climb, r);
+            }
+        }
+        self.orbit_radius_m = best.1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use updraft_interfaces::streams;
+
+    fn nav_at(n: f64, e: f64, vn: f64, ve: f64) -> NavState {
+        NavState {
+            position_ned_m: [n, e, -300.0],
+            velocity_ned_mps: [vn, ve, 0.0],
+            euler_rad: [0.0, 0.0, ve.atan2(vn)],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn waypoints_lie_in_the_grid_around_the_truth() {
+        let s = Scenario::default();
+        let mut g = Guidance::new(&s, streams::derive_seed(s.seed, streams::GUIDANCE));
+        let mut truth = PlantTruth {
+            thermal_count: 1,
+            ..Default::default()
+        };
+        truth.thermals[0].x_m = 500.0;
+        truth.thermals[0].y_m = -200.0;
+        for k in 0..20_000u64 {
+            // An aircraft hopping around so waypoints get reached and time out.
+            let a = k as f64 * 0.37;
+            let nav = nav_at(500.0 + 60.0 * a.cos(), -200.0 + 60.0 * a.sin(), 12.0, 0.0);
+            let c = g.step(k, k * 20_000_000, Some(&nav), Some(&truth), None);
+            assert!(
+                (c.target_ne_m[0] - 500.0).abs() <= 50.0,
+                "{:?}",
+                c.target_ne_m
+            );
+            assert!(
+                (c.target_ne_m[1] + 200.0).abs() <= 50.0,
+                "{:?}",
+                c.target_ne_m
+            );
+            assert!(c.bank_cmd_rad.abs() <= 45f64.to_radians() + 1e-12);
+        }
+    }
+
+    #[test]
+    fn auto_switches_on_trust_with_hysteresis() {
+        let mut s = Scenario::default();
+        s.guidance.mode = GuidanceMode::Auto;
+        let mut g = Guidance::new(&s, 7);
+        let nav = nav_at(0.0, 0.0, 12.0, 0.0);
+        let mut est = ThermalEstimate {
+            state_mean: [30.0, 0.0, 0.0, 0.0, 1401.0, 2.56],
+            r2_m: 80.0,
+            trust: 0.6,
+            ..Default::default()
+        };
+        let c = g.step(0, 0, Some(&nav), None, Some(&est));
+        assert_eq!(c.mode, guidance_code::RANDOM_PASSES);
+        est.trust = 0.85;
+        let c = g.step(1, 0, Some(&nav), None, Some(&est));
+        assert_eq!(c.mode, guidance_code::CENTRING);
+        assert!(
+            c.orbit_radius_m > 10.0 && c.orbit_radius_m < 120.0,
+            "{}",
+            c.orbit_radius_m
+        );
+        est.trust = 0.6; // between exit and enter: stays
+        let c = g.step(2, 0, Some(&nav), None, Some(&est));
+        assert_eq!(c.mode, guidance_code::CENTRING);
+        est.trust = 0.4;
+        let c = g.step(3, 0, Some(&nav), None, Some(&est));
+        assert_eq!(c.mode, guidance_code::RANDOM_PASSES);
+    }
+
+    #[test]
+    fn orbit_radius_beats_the_tightest_turn_in_a_wide_thermal() {
+        let mut s = Scenario::default();
+        s.guidance.mode = GuidanceMode::Centring;
+        let mut g = Guidance::new(&s, 1);
+        let nav = nav_at(0.0, 0.0, 12.0, 0.0);
+        g.step(0, 0, Some(&nav), None, None);
+        let est = ThermalEstimate {
+            state_mean: [0.0, 0.0, 0.0, 0.0, 1401.0, 2.56],
+            r2_m: 81.0,
+            trust: 0.9,
+            ..Default::default()
+        };
+        let c = g.step(1, 0, Some(&nav), None, Some(&est));
+        let r_min = 144.0 / (G_MPS2 * (37f64).to_radians().tan());
+        assert!(c.orbit_radius_m >= r_min - 1e-9);
+        assert!(c.orbit_radius_m < 81.0, "{}", c.orbit_radius_m);
+        // Clockwise orbit: at the centre's north, the aircraft flying east is on course.
+        let on_orbit = nav_at(c.orbit_radius_m, 0.0, 0.0, 12.0);
+        let c2 = g.step(2, 0, Some(&on_orbit), None, None);
+        let ff = (144.0 / (G_MPS2 * c.orbit_radius_m)).atan();
+        assert!(
+            (c2.bank_cmd_rad - ff).abs() < 1e-6,
+            "{} vs {ff}",
+            c2.bank_cmd_rad
+        );
+    }
+
+    #[test]
+    fn non_finite_nav_is_rejected_and_counted() {
+        let s = Scenario::default();
+        let mut g = Guidance::new(&s, 1);
+        let good = nav_at(0.0, 0.0, 12.0, 0.0);
+        let a = g.step(0, 0, Some(&good), None, None);
+        let mut bad = good;
+        bad.position_ned_m[0] = f64::NAN;
+        let b = g.step(1, 0, Some(&bad), None, None);
+        assert_eq!(g.rejected_inputs(), 1);
+        assert!(b.bank_cmd_rad.is_finite());
+        assert_eq!(a.header.seq + 1, b.header.seq);
+    }
+}

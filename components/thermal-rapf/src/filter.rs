@@ -1,0 +1,678 @@
+//! [`ThermalFilter`]: the PF, APF, RPF and RAPF of MODEL.md over 6-state particles
+//! `[xT, yT, uT, vT, zi, w*]`, as a plain, seeded, deterministic struct.
+//!
+//! # One update (every `1 / filter.update_hz` of sim time)
+//!
+//! 1. **Measurements between updates: block average.** Every accepted measurement
+//!    (one `EnergyRate` + `NavState` per plant tick) is added to a block; at the update
+//!    the block's mean Ėa is weighed against the observation model evaluated at the
+//!    block's mean aircraft position, height and velocity, with the *unreduced* noise
+//!    `σ = K1 |h| + K2`. Why: (a) averaging removes the white part of the sensor noise
+//!    (at 50 Hz / 5 Hz, √10 less); (b) `σ` is dominated by model error (`K1 = 0.5` is 50
+//!    % of the signal, `K2` covers the unmodelled strength gain and sink), which is
+//!    correlated over a 0.2 s block, so multiplying the 10 likelihoods (or dividing `σ`
+//!    by √10) would count the same error ten times, make the filter overconfident and
+//!    collapse the cloud onto wrong hypotheses; (c) it costs one model evaluation per
+//!    particle per update whatever the plant rate. Over 0.2 s the aircraft moves ≈ 2.4
+//!    m, where `h` is linear to ≪ 0.1 W. The thermal's motion within the block (≤ 0.1 s
+//!    × 6 m/s) is neglected, and the update time is that of the triggering measurement.
+//! 2. **Propagate** (skipped at the first update): `xT += uT Δt`, `yT += vT Δt`;
+//!    `[uT, vT] += n · d` with `n ~ N(0, δdrift² Δt/T)` and `d` a uniformly random unit
+//!    vector (`T` = the update period: `δ` is per update, scaled if updates were
+//!    skipped), speed capped at 6 m/s by scaling; `zi += N(0, δzi² Δt/T)`,
+//!    `w* += N(0, δw*² Δt/T)`, both kept above [`ZI_FLOOR_M`], [`WSTAR_FLOOR_MPS`] by
+//!    reflection.
+//! 3. **Weigh**: Gaussian likelihood of the block Ėa given each particle (see
+//!    [`crate::observation`], gradient term included), normalised without a per-particle
+//!    logarithm ([`crate::resample::normalise`]).
+//! 4. **Estimate** from the weighted set (before resampling, the lower-variance
+//!    choice): mean and covariance of the 6 states, posterior means of `r2`, `wc` and
+//!    the predicted Ėa, effective sample size, trust.
+//! 5. **Resample** (low variance), every update, as in the paper.
+//! 6. RPF/RAPF: **regularize** with `h = G · hopt` and the Cholesky factor of the
+//!    covariance of step 4 ([`crate::regularize`]); drift speed, `zi`, `w*` are then
+//!    kept in range as in step 2.
+//! 7. APF/RAPF: **inject**: each particle is replaced by a newly generated one with
+//!    probability `max(0, 1 − w_fast / w_slow)`, where `w_slow`, `w_fast` are the
+//!    slow and fast exponential averages of the mean likelihood (Thrun et al. §8.3.5),
+//!    kept in the log domain. **Choice**: the mean likelihood is scaled by
+//!    `σ(z) √(2π)`, `σ(z) = K1 |z| + K2` (one factor per update, so the weights are
+//!    unchanged), because the raw density's `1/σ` falls ~17× whenever the aircraft
+//!    enters the thermal, which would read as a lost thermal at every pass. The averages are tracked by every kind (they feed the
+//!    trust), only the adaptive kinds inject.
+//!
+//! # Robustness
+//!
+//! A measurement with a NaN/Inf field, a height outside (0, 20 km), a speed above
+//! 150 m/s, |Ėa| above `m g · 30 m/s`, or a sim time earlier than the previous one is
+//! rejected and counted ([`ThermalFilter::rejected_measurements`]); it never enters the
+//! weights. An update that finds no finite likelihood regenerates the whole cloud
+//! around the aircraft (counted in `weight_recoveries`). A covariance that is not
+//! positive definite takes the fallback of [`crate::regularize`] (counted in
+//! `covariance_fallbacks`). Every output field is finite.
+//!
+//! # Trust and lock
+//!
+//! `trust = c_spread · c_fit · c_health ∈ [0, 1]`, from the filter's own state:
+//! - `c_spread = 1 / (1 + (s / (0.25 r2))²)` with `s = √(Sxx + Syy)` the cloud's RMS
+//!   horizontal spread and `r2` the estimated radius: a cloud much tighter than the
+//!   thermal is localised (0.5 at a spread of a quarter radius);
+//! - `c_fit = exp(−ν̄² / 8)`, `ν̄²` an exponential average (α = 0.02 per update, ≈ 10 s, longer than the gaps between passes)
+//!   of the squared normalised innovation `((z − ĥ⁻) / σ(ĥ⁻))²` of the prior
+//!   predictive mean ĥ⁻: a tight cloud in the wrong place mispredicts the measurements;
+//! - `c_health = min(1, w_fast / w_slow)`: the recent likelihood has fallen behind the
+//!   long-run one when the thermal is being lost.
+//!
+//! `locked = trust ≥ filter.lock_trust`. The scale constants are first guesses, to be
+//! calibrated by the campaign (trust is only useful if high trust means a small error).
+//!
+//! # Determinism
+//!
+//! The same config, mass, seed and measurement sequence give bit-identical estimates,
+//! except `update_time_us`, the wall time of the update (`std::time::Instant`), the one
+//! non-deterministic field.
+
+use std::time::Instant;
+
+use nalgebra::Matrix6;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, Gamma, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+use updraft_interfaces::{
+    EnergyRate, FilterConfig, FilterKind, Header, NavState, Particle, ThermalEstimate,
+};
+use updraft_models::G_MPS2;
+use updraft_models::updraft::{MAX_DRIFT_SPEED_MPS, UpdraftModel};
+
+use crate::observation::{Aircraft, particle_observation, to_models};
+use crate::regularize::{self, NX};
+use crate::resample;
+
+/// `zi` is kept above this, m (a random walk or jitter may not make it vanish).
+pub const ZI_FLOOR_M: f64 = 50.0;
+/// `w*` is kept above this, m/s.
+pub const WSTAR_FLOOR_MPS: f64 = 0.05;
+/// A measurement with |Ėa| above `m g` times this is rejected, m/s of netto climb.
+pub const MAX_NETTO_MPS: f64 = 30.0;
+/// Heights outside (0, this) are rejected, m.
+pub const MAX_HEIGHT_M: f64 = 20_000.0;
+/// Speeds above this are rejected, m/s.
+pub const MAX_SPEED_MPS: f64 = 150.0;
+/// Positions farther than this from the origin are rejected, m.
+pub const MAX_POSITION_M: f64 = 1.0e7;
+/// Spread scale of the trust: `c_spread = 0.5` at `s = SPREAD_SCALE · r2`.
+pub const TRUST_SPREAD_SCALE: f64 = 0.25;
+/// Fit scale of the trust: `c_fit = exp(−ν̄² / TRUST_FIT_SCALE)`.
+pub const TRUST_FIT_SCALE: f64 = 8.0;
+/// Rate of the innovation average of the trust, per update.
+pub const TRUST_NIS_ALPHA: f64 = 0.02;
+
+/// Struct-of-arrays particle states.
+#[derive(Debug, Clone)]
+struct Soa {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    zi: Vec<f64>,
+    ws: Vec<f64>,
+}
+
+impl Soa {
+    fn new(n: usize) -> Self {
+        Soa {
+            x: vec![0.0; n],
+            y: vec![0.0; n],
+            u: vec![0.0; n],
+            v: vec![0.0; n],
+            zi: vec![0.0; n],
+            ws: vec![0.0; n],
+        }
+    }
+    fn cols(&self) -> [&[f64]; NX] {
+        [&self.x, &self.y, &self.u, &self.v, &self.zi, &self.ws]
+    }
+}
+
+/// Sums of the measurements since the last update.
+#[derive(Debug, Clone, Copy, Default)]
+struct Block {
+    count: u32,
+    z_w: f64,
+    x_m: f64,
+    y_m: f64,
+    h_m: f64,
+    vx_mps: f64,
+    vy_mps: f64,
+    hdot_mps: f64,
+}
+
+/// The thermal estimator (see the module docs).
+#[derive(Debug, Clone)]
+pub struct ThermalFilter {
+    kind: FilterKind,
+    model: UpdraftModel,
+    n: usize,
+    mass_kg: f64,
+    period_ns: u64,
+    regularization_gain: f64,
+    alpha_slow: f64,
+    alpha_fast: f64,
+    drift_sigma_mps: f64,
+    zi_sigma_m: f64,
+    wstar_sigma_mps: f64,
+    k1: f64,
+    k2_w: f64,
+    generation_radius_m: f64,
+    zi_prior: Gamma<f64>,
+    wstar_prior: Gamma<f64>,
+    lock_trust: f64,
+
+    rng: Pcg64Mcg,
+    p: Soa,
+    /// Back buffer of resampling; after an update it holds the weighted set of that
+    /// update (before resampling), whose weights are in `w`.
+    q: Soa,
+    a: Vec<f64>,
+    inv_sigma: Vec<f64>,
+    w: Vec<f64>,
+    r2: Vec<f64>,
+    wc: Vec<f64>,
+    hpred: Vec<f64>,
+    idx: Vec<u32>,
+    /// Whether `q`/`w` hold an update's weighted set (else `p` is the uniform prior).
+    weighted_cloud: bool,
+
+    block: Block,
+    next_due_ns: u64,
+    last_time_ns: Option<u64>,
+    last_update_ns: Option<u64>,
+    initialised: bool,
+    log_w_slow: f64,
+    log_w_fast: f64,
+    nis_avg: f64,
+    seq: u64,
+    rejected: u64,
+    weight_recoveries: u64,
+    covariance_fallbacks: u64,
+}
+
+fn finite_or(x: f64, fallback: f64) -> f64 {
+    if x.is_finite() { x } else { fallback }
+}
+
+fn positive_or(x: f64, fallback: f64) -> f64 {
+    if x.is_finite() && x > 0.0 { x } else { fallback }
+}
+
+/// `ln((1 − α) e^a + α e^b)`, exactly, without overflow.
+fn log_mix(a: f64, b: f64, alpha: f64) -> f64 {
+    if alpha <= 0.0 {
+        return a;
+    }
+    if alpha >= 1.0 {
+        return b;
+    }
+    let la = a + (1.0 - alpha).ln();
+    let lb = b + alpha.ln();
+    let m = la.max(lb);
+    m + ((la - m).exp() + (lb - m).exp()).ln()
+}
+
+/// Reflects `x` above `lo`.
+fn reflect_above(x: f64, lo: f64) -> f64 {
+    if x < lo { (2.0 * lo - x).max(lo) } else { x }
+}
+
+/// Caps the drift speed at 6 m/s by scaling.
+#[inline(always)]
+fn cap_drift(u: &mut f64, v: &mut f64) {
+    let s2 = *u * *u + *v * *v;
+    if s2 > MAX_DRIFT_SPEED_MPS * MAX_DRIFT_SPEED_MPS {
+        let k = MAX_DRIFT_SPEED_MPS / s2.sqrt();
+        *u *= k;
+        *v *= k;
+    }
+}
+
+impl ThermalFilter {
+    /// A filter with `config`'s tunables (assumed validated by `Scenario::validate`;
+    /// values that would break the filter are replaced: `N ≥ 1`, a non-positive rate
+    /// by 5 Hz, non-positive `K2`, priors or radius by the defaults). `mass_kg` from
+    /// `scenario.aircraft`; `seed` = `streams::derive_seed(scenario.seed,
+    /// streams::FILTER)`. The cloud is generated at the first accepted measurement,
+    /// around the aircraft.
+    pub fn new(config: &FilterConfig, mass_kg: f64, seed: u64) -> Self {
+        let d = FilterConfig::default();
+        let n = (config.particles.max(1)) as usize;
+        let update_hz = positive_or(config.update_hz, d.update_hz);
+        let period_ns = ((1.0e9 / update_hz).round() as u64).max(1);
+        let gamma = |mean: f64, shape: f64, dm: f64, ds: f64| {
+            let (mean, shape) = (positive_or(mean, dm), positive_or(shape, ds));
+            Gamma::new(shape, mean / shape)
+                .unwrap_or_else(|_| Gamma::new(ds, dm / ds).expect("default prior is valid"))
+        };
+        ThermalFilter {
+            kind: config.kind,
+            model: to_models(config.observation_model),
+            n,
+            mass_kg: positive_or(mass_kg, 2.5),
+            period_ns,
+            regularization_gain: finite_or(config.regularization_gain, d.regularization_gain)
+                .max(0.0),
+            alpha_slow: finite_or(config.alpha_slow, d.alpha_slow).clamp(0.0, 1.0),
+            alpha_fast: finite_or(config.alpha_fast, d.alpha_fast).clamp(0.0, 1.0),
+            drift_sigma_mps: finite_or(config.drift_sigma_mps, d.drift_sigma_mps).max(0.0),
+            zi_sigma_m: finite_or(config.zi_sigma_m, d.zi_sigma_m).max(0.0),
+            wstar_sigma_mps: finite_or(config.wstar_sigma_mps, d.wstar_sigma_mps).max(0.0),
+            k1: finite_or(config.k1, d.k1).max(0.0),
+            k2_w: positive_or(config.k2_w, d.k2_w),
+            generation_radius_m: positive_or(config.generation_radius_m, d.generation_radius_m),
+            zi_prior: gamma(
+                config.zi_mean_m,
+                config.zi_gamma_shape,
+                d.zi_mean_m,
+                d.zi_gamma_shape,
+            ),
+            wstar_prior: gamma(
+                config.wstar_mean_mps,
+                config.wstar_gamma_shape,
+                d.wstar_mean_mps,
+                d.wstar_gamma_shape,
+            ),
+            lock_trust: finite_or(config.lock_trust, d.lock_trust).clamp(0.0, 1.0),
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            p: Soa::new(n),
+            q: Soa::new(n),
+            a: vec![0.0; n],
+            inv_sigma: vec![0.0; n],
+            w: vec![1.0 / n as f64; n],
+            r2: vec![0.0; n],
+            wc: vec![0.0; n],
+            hpred: vec![0.0; n],
+            idx: vec![0; n],
+            weighted_cloud: false,
+            block: Block::default(),
+            next_due_ns: 0,
+            last_time_ns: None,
+            last_update_ns: None,
+            initialised: false,
+            log_w_slow: 0.0,
+            log_w_fast: 0.0,
+            nis_avg: 0.0,
+            seq: 0,
+            rejected: 0,
+            weight_recoveries: 0,
+            covariance_fallbacks: 0,
+        }
+    }
+
+    /// The filter kind.
+    pub fn kind(&self) -> FilterKind {
+        self.kind
+    }
+
+    /// Number of particles N.
+    pub fn particle_count(&self) -> usize {
+        self.n
+    }
+
+    /// Measurements rejected so far (NaN, Inf, out of range, time going backwards).
+    pub fn rejected_measurements(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Feed one measurement (every plant tick, with the `EnergyRate` and `NavState` of
+    /// that tick). Runs a filter update when one is due (on the sim-time grid
+    /// `k / update_hz`, the first at the first measurement) and returns its estimate;
+    /// `None` between updates, and at a due update whose block holds no accepted
+    /// measurement (the update is then postponed to the next grid point).
+    pub fn handle(&mut self, energy: &EnergyRate, nav: &NavState) -> Option<ThermalEstimate> {
+        let t_ns = energy.header.sim_time_ns;
+        if let Some(last) = self.last_time_ns
+            && t_ns < last
+        {
+            self.rejected += 1;
+            return None;
+        }
+        self.last_time_ns = Some(t_ns);
+        if self.accept(energy, nav) {
+            let b = &mut self.block;
+            b.count += 1;
+            b.z_w += energy.energy_rate_w;
+            b.x_m += nav.position_ned_m[0];
+            b.y_m += nav.position_ned_m[1];
+            b.h_m += -nav.position_ned_m[2];
+            b.vx_mps += nav.velocity_ned_mps[0];
+            b.vy_mps += nav.velocity_ned_mps[1];
+            b.hdot_mps += -nav.velocity_ned_mps[2];
+        } else {
+            self.rejected += 1;
+        }
+        if t_ns < self.next_due_ns {
+            return None;
+        }
+        self.next_due_ns = (t_ns / self.period_ns + 1) * self.period_ns;
+        if self.block.count == 0 {
+            return None;
+        }
+        let started = Instant::now();
+        let mut est = self.update(&energy.header);
+        est.update_time_us = started.elapsed().as_secs_f64() * 1e6;
+        Some(est)
+    }
+
+    fn accept(&self, e: &EnergyRate, nav: &NavState) -> bool {
+        let max_rate = self.mass_kg * G_MPS2 * MAX_NETTO_MPS;
+        let p = nav.position_ned_m;
+        let v = nav.velocity_ned_mps;
+        let h = -p[2];
+        e.energy_rate_w.is_finite()
+            && e.energy_rate_w.abs() <= max_rate
+            && p.iter().chain(v.iter()).all(|x| x.is_finite())
+            && p[0].abs() <= MAX_POSITION_M
+            && p[1].abs() <= MAX_POSITION_M
+            && h > 0.0
+            && h < MAX_HEIGHT_M
+            && (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() <= MAX_SPEED_MPS
+    }
+
+    /// Draws a new particle around the aircraft into slot `i` of `p`.
+    fn generate(&mut self, i: usize, ax: f64, ay: f64) {
+        let (r, (s, c)) = (
+            self.generation_radius_m * self.rng.random::<f64>().sqrt(),
+            (std::f64::consts::TAU * self.rng.random::<f64>()).sin_cos(),
+        );
+        let (rd, (sd, cd)) = (
+            MAX_DRIFT_SPEED_MPS * self.rng.random::<f64>().sqrt(),
+            (std::f64::consts::TAU * self.rng.random::<f64>()).sin_cos(),
+        );
+        let zi: f64 = self.zi_prior.sample(&mut self.rng);
+        let ws: f64 = self.wstar_prior.sample(&mut self.rng);
+        self.p.x[i] = ax + r * c;
+        self.p.y[i] = ay + r * s;
+        self.p.u[i] = rd * cd;
+        self.p.v[i] = rd * sd;
+        self.p.zi[i] = reflect_above(zi, ZI_FLOOR_M);
+        self.p.ws[i] = reflect_above(ws, WSTAR_FLOOR_MPS);
+    }
+
+    fn regenerate_all(&mut self, ax: f64, ay: f64) {
+        for i in 0..self.n {
+            self.generate(i, ax, ay);
+        }
+        self.w.fill(1.0 / self.n as f64);
+    }
+
+    fn normal(&mut self) -> f64 {
+        StandardNormal.sample(&mut self.rng)
+    }
+
+    fn propagate(&mut self, dt_s: f64) {
+        let scale = (dt_s / (self.period_ns as f64 * 1e-9)).sqrt();
+        let (sd, sz, sw) = (
+            self.drift_sigma_mps * scale,
+            self.zi_sigma_m * scale,
+            self.wstar_sigma_mps * scale,
+        );
+        for i in 0..self.n {
+            self.p.x[i] += self.p.u[i] * dt_s;
+            self.p.y[i] += self.p.v[i] * dt_s;
+            // |ε| ~ N(0, δ²) along a uniformly random direction (a normalised pair of
+            // normals); the sign of the magnitude only flips the direction.
+            let m = sd * self.normal();
+            let (g1, g2) = (self.normal(), self.normal());
+            let g = (g1 * g1 + g2 * g2).sqrt();
+            let (mut u, mut v) = (self.p.u[i], self.p.v[i]);
+            if g > 0.0 {
+                u += m * g1 / g;
+                v += m * g2 / g;
+            }
+            cap_drift(&mut u, &mut v);
+            self.p.u[i] = u;
+            self.p.v[i] = v;
+            let dz = sz * self.normal();
+            let dw = sw * self.normal();
+            self.p.zi[i] = reflect_above(self.p.zi[i] + dz, ZI_FLOOR_M);
+            self.p.ws[i] = reflect_above(self.p.ws[i] + dw, WSTAR_FLOOR_MPS);
+        }
+    }
+
+    fn update(&mut self, header: &Header) -> ThermalEstimate {
+        let b = std::mem::take(&mut self.block);
+        let k = 1.0 / b.count as f64;
+        let z = b.z_w * k;
+        let ac = Aircraft {
+            x_m: b.x_m * k,
+            y_m: b.y_m * k,
+            h_m: b.h_m * k,
+            vx_mps: b.vx_mps * k,
+            vy_mps: b.vy_mps * k,
+            hdot_mps: b.hdot_mps * k,
+            mass_kg: self.mass_kg,
+        };
+        let t_ns = header.sim_time_ns;
+        if !self.initialised {
+            self.regenerate_all(ac.x_m, ac.y_m);
+            self.initialised = true;
+        } else if let Some(last) = self.last_update_ns {
+            let dt_s = t_ns.saturating_sub(last) as f64 * 1e-9;
+            if dt_s > 0.0 {
+                self.propagate(dt_s);
+            }
+        }
+        self.last_update_ns = Some(t_ns);
+
+        // Weigh.
+        let (k1, k2) = (self.k1, self.k2_w);
+        let mut prior_pred = 0.0;
+        for i in 0..self.n {
+            let (h, r2, wc) = particle_observation(
+                self.model,
+                &ac,
+                self.p.x[i],
+                self.p.y[i],
+                self.p.zi[i],
+                self.p.ws[i],
+            );
+            let sigma = k1 * h.abs() + k2;
+            let nu = (z - h) / sigma;
+            self.a[i] = -0.5 * nu * nu;
+            self.inv_sigma[i] = 1.0 / sigma;
+            self.hpred[i] = h;
+            self.r2[i] = r2;
+            self.wc[i] = wc;
+            prior_pred += h;
+        }
+        prior_pred /= self.n as f64;
+        let log_sum = match resample::normalise(&self.a, &self.inv_sigma, &mut self.w) {
+            Some(ls) => ls,
+            None => {
+                // No finite likelihood: start again around the aircraft.
+                self.weight_recoveries += 1;
+                self.regenerate_all(ac.x_m, ac.y_m);
+                self.initialised = true;
+                f64::NEG_INFINITY
+            }
+        };
+        // Mean likelihood, scaled by σ(z)·√(2π) (the same factor for every particle,
+        // so the weights are unchanged): the density's own 1/σ would make the mean
+        // likelihood fall ~17× whenever the aircraft enters the thermal (σ grows with
+        // |h| through K1), which the adaptive filters would mistake for a lost
+        // thermal. Scaled, it measures the fit alone (1 for a perfect prediction).
+        let sigma_z = k1 * z.abs() + k2;
+        let log_w_avg = log_sum - (self.n as f64).ln() + sigma_z.ln();
+        if log_w_avg.is_finite() {
+            if self.seq == 0 || !self.log_w_slow.is_finite() {
+                self.log_w_slow = log_w_avg;
+                self.log_w_fast = log_w_avg;
+            } else {
+                self.log_w_slow = log_mix(self.log_w_slow, log_w_avg, self.alpha_slow);
+                self.log_w_fast = log_mix(self.log_w_fast, log_w_avg, self.alpha_fast);
+            }
+        }
+        let ess = resample::effective_sample_size(&self.w);
+
+        // Estimate from the weighted set.
+        let (mean, cov) = regularize::weighted_mean_cov(self.p.cols(), &self.w);
+        let dot = |v: &[f64], w: &[f64]| v.iter().zip(w).map(|(a, b)| a * b).sum::<f64>();
+        let r2_mean = dot(&self.r2, &self.w);
+        let wc_mean = dot(&self.wc, &self.w);
+        let pred = dot(&self.hpred, &self.w);
+        let sigma_prior = k1 * prior_pred.abs() + k2;
+        let nu_prior = (z - prior_pred) / sigma_prior;
+        let nis = finite_or(nu_prior * nu_prior, 1.0e6);
+        self.nis_avg = if self.seq == 0 {
+            nis
+        } else {
+            self.nis_avg + TRUST_NIS_ALPHA * (nis - self.nis_avg)
+        };
+        let ratio = (self.log_w_fast - self.log_w_slow).exp();
+        let spread = (cov[(0, 0)] + cov[(1, 1)]).max(0.0).sqrt();
+        let c_spread = {
+            let x = spread / (TRUST_SPREAD_SCALE * r2_mean.max(1.0));
+            1.0 / (1.0 + x * x)
+        };
+        let c_fit = (-self.nis_avg / TRUST_FIT_SCALE).exp();
+        let c_health = finite_or(ratio, 0.0).min(1.0);
+        let trust = finite_or(c_spread * c_fit * c_health, 0.0).clamp(0.0, 1.0);
+
+        // Resample into the back buffer, then swap: `q` keeps the weighted set.
+        let u0: f64 = self.rng.random();
+        resample::low_variance(&self.w, u0, &mut self.idx);
+        {
+            let (p, q) = (&self.p, &mut self.q);
+            for (m, &j) in self.idx.iter().enumerate() {
+                let j = j as usize;
+                q.x[m] = p.x[j];
+                q.y[m] = p.y[j];
+                q.u[m] = p.u[j];
+                q.v[m] = p.v[j];
+                q.zi[m] = p.zi[j];
+                q.ws[m] = p.ws[j];
+            }
+        }
+        std::mem::swap(&mut self.p, &mut self.q);
+        self.weighted_cloud = true;
+
+        if self.kind.is_regularized() {
+            let (d, fallback) = regularize::covariance_factor(&cov);
+            if fallback {
+                self.covariance_fallbacks += 1;
+            }
+            let h = self.regularization_gain * regularize::h_opt(self.n);
+            self.regularize_all(h, &d);
+        }
+
+        let mut injected = 0usize;
+        if self.kind.is_adaptive() {
+            let p_inject = (1.0 - ratio).max(0.0);
+            if p_inject > 0.0 && p_inject.is_finite() {
+                for i in 0..self.n {
+                    if self.rng.random::<f64>() < p_inject {
+                        self.generate(i, ac.x_m, ac.y_m);
+                        injected += 1;
+                    }
+                }
+            }
+        }
+
+        let mut state_mean = [0.0; 6];
+        let mut state_cov = [[0.0; 6]; 6];
+        for r in 0..NX {
+            state_mean[r] = finite_or(mean[r], 0.0);
+            for c in 0..NX {
+                state_cov[r][c] = finite_or(cov[(r, c)], 0.0);
+            }
+        }
+        let wc_mps = finite_or(wc_mean, 0.0);
+        let est = ThermalEstimate {
+            header: Header {
+                sim_time_ns: header.sim_time_ns,
+                tick: header.tick,
+                seq: self.seq,
+            },
+            estimator: self.kind.code(),
+            particle_count: self.n as u32,
+            state_mean,
+            state_cov,
+            r2_m: finite_or(r2_mean, 0.0),
+            wc_mps,
+            strength_w: self.mass_kg * G_MPS2 * wc_mps,
+            strength_mps: wc_mps,
+            predicted_energy_rate_w: finite_or(pred, 0.0),
+            measured_energy_rate_w: z,
+            effective_sample_size: finite_or(ess, 0.0),
+            injected_fraction: injected as f64 / self.n as f64,
+            trust,
+            locked: trust >= self.lock_trust,
+            update_time_us: 0.0,
+            measurements_used: b.count,
+            rejected_measurements: self.rejected,
+            weight_recoveries: self.weight_recoveries,
+            covariance_fallbacks: self.covariance_fallbacks,
+        };
+        self.seq += 1;
+        est
+    }
+
+    fn regularize_all(&mut self, h: f64, d: &Matrix6<f64>) {
+        for i in 0..self.n {
+            let mut eps = [0.0; NX];
+            for e in eps.iter_mut() {
+                *e = self.normal();
+            }
+            let p = &mut self.p;
+            let mut x = [p.x[i], p.y[i], p.u[i], p.v[i], p.zi[i], p.ws[i]];
+            regularize::jitter(&mut x, h, d, &eps);
+            let (mut u, mut v) = (x[2], x[3]);
+            cap_drift(&mut u, &mut v);
+            p.x[i] = x[0];
+            p.y[i] = x[1];
+            p.u[i] = u;
+            p.v[i] = v;
+            p.zi[i] = reflect_above(x[4], ZI_FLOOR_M);
+            p.ws[i] = reflect_above(x[5], WSTAR_FLOOR_MPS);
+        }
+    }
+
+    /// The particle cloud, decimated to at most `max` particles (every ⌈N/max⌉-th),
+    /// weights renormalised over the kept ones. After an update it is that update's
+    /// weighted set (before resampling, the set the estimate was computed from);
+    /// before the first update, the prior cloud with equal weights (empty before the
+    /// first measurement). Clears `out` first; allocates only if `out` is too small.
+    pub fn cloud(&self, max: usize, out: &mut Vec<Particle>) {
+        out.clear();
+        if max == 0 || !self.initialised {
+            return;
+        }
+        let stride = self.n.div_ceil(max);
+        let (set, uniform) = if self.weighted_cloud {
+            (&self.q, false)
+        } else {
+            (&self.p, true)
+        };
+        let mut total = 0.0;
+        for i in (0..self.n).step_by(stride) {
+            let weight = if uniform { 1.0 } else { self.w[i] };
+            total += weight;
+            out.push(Particle {
+                x_m: set.x[i],
+                y_m: set.y[i],
+                u_mps: set.u[i],
+                v_mps: set.v[i],
+                zi_m: set.zi[i],
+                wstar_mps: set.ws[i],
+                weight,
+            });
+        }
+        let inv = if total > 0.0 {
+            1.0 / total
+        } else {
+            1.0 / out.len() as f64
+        };
+        for p in out.iter_mut() {
+            p.weight = if total > 0.0 { p.weight * inv } else { inv };
+        }
+    }
+}

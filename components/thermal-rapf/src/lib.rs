@@ -1,0 +1,30 @@
+//! The thermal estimator: the paper's four particle filters (PF, APF, RPF, RAPF) over
+//! 6-state thermal hypotheses `[xT, yT, uT, vT, zi, w*]`, with a trust measure.
+//!
+//! The core is [`ThermalFilter`], a plain, seeded, deterministic struct: it is fed one
+//! `EnergyRate` + `NavState` per plant tick and returns a `ThermalEstimate` after each
+//! filter update (5 Hz by default). It knows nothing of IPC, files or clocks (the one
+//! exception: the update's wall time is measured for `update_time_us`).
+//!
+//! - [`filter`]: the filter, its update cycle, robustness rules, trust and lock;
+//! - [`observation`]: the observation model `h` per particle (Allen's reference
+//!   function with its analytic gradient, one pass);
+//! - [`resample`]: normalisation of the weights and low-variance resampling;
+//! - [`regularize`]: weighted covariance, its Cholesky factor (with fallback) and the
+//!   kernel bandwidth `h = G · hopt`;
+//! - [`synthetic`]: a fixed synthetic measurement stream (aircraft on random passes or
+//!   a circle through a known Allen thermal) shared by the benchmark and the tests;
+//! - [`bench`]: the update-time benchmark behind `updraft bench filter`.
+//!
+//! Particles are stored as a struct of arrays; every buffer is allocated in
+//! [`ThermalFilter::new`], an update allocates nothing (tested with a counting global
+//! allocator) and costs O(N).
+
+pub mod bench;
+pub mod filter;
+pub mod observation;
+pub mod regularize;
+pub mod resample;
+pub mod synthetic;
+
+pub use filter::ThermalFilter;

@@ -1,0 +1,76 @@
+//! Weights and low-variance resampling: the generic machinery of every particle
+//! filter here, kept free of the thermal model so it can be checked on a
+//! textbook linear-Gaussian problem against the Kalman filter (see the tests).
+
+/// Turns per-particle log-likelihood parts into normalised weights, robustly.
+///
+/// The likelihood of particle `i` is `exp(a[i]) · s[i]` (for a Gaussian,
+/// `a = −½ ν²` and `s = 1/σ`), so no logarithm is taken per particle: the exponent is
+/// shifted by `max a` before `exp`, which cannot underflow every particle to zero
+/// as long as the scale factors are bounded away from 0 (they are: `σ ≤ K1 |h|max + K2`).
+/// Non-finite entries get weight 0. On return `w` holds the normalised weights.
+///
+/// Returns `ln (Σ exp(a) s)`, i.e. the log of the *sum* of the likelihoods, or `None`
+/// when no entry is finite (then `w` is left uniform: the caller recovers).
+pub fn normalise(a: &[f64], s: &[f64], w: &mut [f64]) -> Option<f64> {
+    debug_assert!(a.len() == s.len() && a.len() == w.len());
+    let mut m = f64::NEG_INFINITY;
+    for &ai in a {
+        // NaN compares false: ignored.
+        if ai > m {
+            m = ai;
+        }
+    }
+    let n = w.len();
+    if !m.is_finite() || n == 0 {
+        w.fill(1.0 / n.max(1) as f64);
+        return None;
+    }
+    let mut sum = 0.0;
+    for ((wi, &ai), &si) in w.iter_mut().zip(a).zip(s) {
+        let l = (ai - m).exp() * si;
+        // NaN/Inf/negative (a bad scale) never enter.
+        let l = if l.is_finite() && l > 0.0 { l } else { 0.0 };
+        *wi = l;
+        sum += l;
+    }
+    if !(sum > 0.0 && sum.is_finite()) {
+        w.fill(1.0 / n as f64);
+        return None;
+    }
+    let inv = 1.0 / sum;
+    for wi in w.iter_mut() {
+        *wi *= inv;
+    }
+    Some(m + sum.ln())
+}
+
+/// Effective sample size `1 / Σ w²` of normalised weights.
+pub fn effective_sample_size(w: &[f64]) -> f64 {
+    let s: f64 = w.iter().map(|x| x * x).sum();
+    if s > 0.0 { 1.0 / s } else { 0.0 }
+}
+
+/// Low-variance (systematic) resampling (Thrun et al., Probabilistic Robotics, Table
+/// 4.4): one uniform `u0 ∈ [0, 1)`, pointers `(u0 + m) / N`, `m = 0..N`, walked
+/// along the cumulative weights. Particle `i` is copied `⌊N wᵢ⌋` or `⌈N wᵢ⌉` times
+/// (in expectation exactly `N wᵢ`). Writes the chosen indices into `out`
+/// (`out.len()` copies are drawn; usually `out.len() == w.len()`). O(N + M).
+pub fn low_variance(w: &[f64], u0: f64, out: &mut [u32]) {
+    let n = w.len();
+    let m_total = out.len();
+    if n == 0 || m_total == 0 {
+        return;
+    }
+    let step = 1.0 / m_total as f64;
+    let mut c = w[0];
+    let mut i = 0usize;
+    for (m, o) in out.iter_mut().enumerate() {
+        let u = (u0.clamp(0.0, 1.0) + m as f64) * step;
+        while u > c && i + 1 < n {
+            i += 1;
+            c += w[i];
+        }
+        *o = i as u32;
+    }
+}

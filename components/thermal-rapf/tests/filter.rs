@@ -1,0 +1,462 @@
+//! The estimator's behaviour: model agreement, convergence, tracking, determinism,
+//! resampling, regularization, injection, robustness, and a known-answer check of the
+//! particle machinery against a Kalman filter.
+
+use nalgebra::Matrix6;
+use rand::{RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+use updraft_interfaces::{FilterConfig, FilterKind, ThermalEstimate};
+use updraft_models::updraft::{self, ThermalGains, UpdraftModel};
+use updraft_thermal_rapf::observation::{self, Aircraft};
+use updraft_thermal_rapf::regularize;
+use updraft_thermal_rapf::resample;
+use updraft_thermal_rapf::synthetic::{SyntheticConfig, SyntheticStream};
+use updraft_thermal_rapf::ThermalFilter;
+
+fn config(kind: FilterKind, n: u32) -> FilterConfig {
+    FilterConfig {
+        kind,
+        particles: n,
+        ..FilterConfig::default()
+    }
+}
+
+/// Runs `seconds` of the stream through the filter; returns (estimate, truth) pairs.
+fn run(
+    cfg: &FilterConfig,
+    syn: SyntheticConfig,
+    seed: u64,
+    seconds: f64,
+) -> Vec<(ThermalEstimate, updraft_models::ThermalState)> {
+    let mut f = ThermalFilter::new(cfg, syn.mass_kg, seed);
+    let ticks = (seconds * syn.plant_hz) as usize;
+    let mut s = SyntheticStream::new(syn);
+    let mut out = Vec::new();
+    for _ in 0..ticks {
+        let x = s.sample();
+        if let Some(e) = f.handle(&x.energy, &x.nav) {
+            out.push((e, x.truth));
+        }
+    }
+    out
+}
+
+fn error_m(e: &ThermalEstimate, t: &updraft_models::ThermalState) -> f64 {
+    (e.state_mean[0] - t.x_m).hypot(e.state_mean[1] - t.y_m)
+}
+
+#[test]
+fn fast_reference_matches_models_to_1e9() {
+    let mut worst = 0.0f64;
+    let mut count = 0;
+    for &zi in &[300.0, 700.0, 1401.0, 2500.0] {
+        for &ws in &[0.5, 2.56, 5.0] {
+            for &h in &[5.0, 100.0, 300.0, 650.0, 1000.0, 1300.0, 2000.0] {
+                for k in 0..400 {
+                    let r = k as f64 * 1.3;
+                    let g = observation::reference_w_grad(r, h, zi, ws);
+                    let m = updraft::allen_reference(r, h, zi, ws, ThermalGains::UNIT, None);
+                    let d = (g.w_mps - m.w_mps).abs();
+                    worst = worst.max(d);
+                    assert!(d <= 1e-9, "w at r {r} h {h} zi {zi} w* {ws}: {} vs {}", g.w_mps, m.w_mps);
+                    assert!((g.r2_m - m.r2_m).abs() <= 1e-9 * m.r2_m);
+                    assert!((g.wc_mps - m.wc_mps).abs() <= 1e-9);
+                    count += 1;
+                }
+            }
+        }
+    }
+    assert!(count > 30_000, "{worst}");
+}
+
+#[test]
+fn analytic_gradient_matches_central_differences() {
+    // Compared with fine central differences of the models crate's function, away from
+    // the kinks (where the two one-sided differences disagree).
+    let w = |r: f64, h: f64, zi: f64, ws: f64| updraft::allen_reference_w(r, h, zi, ws);
+    let mut checked = 0;
+    for &zi in &[500.0, 1401.0, 2000.0] {
+        for &ws in &[1.0, 2.56] {
+            for &h in &[50.0, 300.0, 800.0] {
+                for k in 1..200 {
+                    let r = k as f64 * 0.9 + 0.05;
+                    let g = observation::reference_w_grad(r, h, zi, ws);
+                    let d = 1e-4;
+                    let fwd = (w(r + d, h, zi, ws) - w(r, h, zi, ws)) / d;
+                    let bwd = (w(r, h, zi, ws) - w(r - d, h, zi, ws)) / d;
+                    if (fwd - bwd).abs() < 1e-5 {
+                        let c = 0.5 * (fwd + bwd);
+                        assert!(
+                            (g.dwdr_per_s - c).abs() <= 1e-5 + 1e-4 * c.abs(),
+                            "dw/dr r {r} h {h} zi {zi}: {} vs {c}",
+                            g.dwdr_per_s
+                        );
+                        checked += 1;
+                    }
+                    let fwd = (w(r, h + d, zi, ws) - w(r, h, zi, ws)) / d;
+                    let bwd = (w(r, h, zi, ws) - w(r, h - d, zi, ws)) / d;
+                    if (fwd - bwd).abs() < 1e-6 {
+                        let c = 0.5 * (fwd + bwd);
+                        assert!(
+                            (g.dwdh_per_s - c).abs() <= 1e-6 + 1e-4 * c.abs(),
+                            "dw/dh r {r} h {h} zi {zi}: {} vs {c}",
+                            g.dwdh_per_s
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 5000, "{checked}");
+}
+
+#[test]
+fn observation_model_matches_models_energy_equation() {
+    // The filter writes Va sinγa = ḣ − w (the particle's hypothesis); the models crate
+    // takes γa. With γa from the same state they must agree, gradient term included.
+    let (va, gamma) = (12.0f64, 0.07f64);
+    let (x, y, h, xt, yt, zi, ws) = (30.0, -20.0, 310.0, 5.0, 3.0, 1300.0, 2.8);
+    let (dx, dy) = (x - xt, y - yt);
+    let r = f64::hypot(dx, dy);
+    let s = updraft::allen_reference(r, h, zi, ws, ThermalGains::UNIT, None);
+    let grad = updraft::updraft_gradient(
+        UpdraftModel::AllenReference,
+        dx,
+        dy,
+        h,
+        zi,
+        ws,
+        ThermalGains::UNIT,
+        None,
+    );
+    let vel = [va * gamma.cos() * 0.6, -va * gamma.cos() * 0.8, -va * gamma.sin() - s.w_mps];
+    let expected =
+        updraft_models::energy::expected_air_energy_rate_w(2.5, va, gamma, vel, grad, s.w_mps);
+    let a = Aircraft {
+        x_m: x,
+        y_m: y,
+        h_m: h,
+        vx_mps: vel[0],
+        vy_mps: vel[1],
+        hdot_mps: -vel[2],
+        mass_kg: 2.5,
+    };
+    let (got, r2, wc) =
+        observation::particle_observation(UpdraftModel::AllenReference, &a, xt, yt, zi, ws);
+    let gradient_term = expected - 2.5 * updraft_models::G_MPS2 * s.w_mps;
+    assert!(gradient_term.abs() > 0.3, "the check needs a gradient term: {gradient_term}");
+    // Central differences (0.5 m) vs analytic: agree to well below 1 % of the term.
+    assert!((got - expected).abs() < 0.01 * gradient_term.abs(), "{got} vs {expected}");
+    assert_eq!(r2, s.r2_m);
+    assert_eq!(wc, s.wc_mps);
+}
+
+#[test]
+fn stationary_thermal_on_a_fixed_circle_converges_within_5_m() {
+    let out = run(
+        &config(FilterKind::Rapf, 600),
+        SyntheticConfig::stationary_circle(),
+        11,
+        180.0,
+    );
+    let tail: Vec<f64> = out
+        .iter()
+        .filter(|(e, _)| e.header.sim_time_s() >= 120.0)
+        .map(|(e, t)| error_m(e, t))
+        .collect();
+    let rms = (tail.iter().map(|d| d * d).sum::<f64>() / tail.len() as f64).sqrt();
+    let worst = tail.iter().cloned().fold(0.0, f64::max);
+    assert!(rms < 5.0, "RMS error over 120..180 s: {rms:.2} m (worst {worst:.1})");
+    assert!(worst < 15.0, "worst {worst:.1} m");
+    let last = &out.last().unwrap().0;
+    // Strength within 20 % of the truth (wc ≈ 2.74 m/s at 300 m).
+    assert!((last.wc_mps - 2.74).abs() < 0.55, "wc {}", last.wc_mps);
+}
+
+#[test]
+fn drifting_thermal_is_tracked() {
+    // Default stream: drift (0.8, 0.4) m/s with the truth process's noise; the thermal
+    // moves ≈ 270 m in 300 s.
+    let out = run(&config(FilterKind::Rapf, 600), SyntheticConfig::default(), 3, 300.0);
+    let tail: Vec<_> = out
+        .iter()
+        .filter(|(e, _)| e.header.sim_time_s() >= 120.0)
+        .collect();
+    let rms = (tail.iter().map(|(e, t)| error_m(e, t).powi(2)).sum::<f64>()
+        / tail.len() as f64)
+        .sqrt();
+    let (t0, t1) = (&tail.first().unwrap().1, &tail.last().unwrap().1);
+    let moved = (t1.x_m - t0.x_m).hypot(t1.y_m - t0.y_m);
+    assert!(moved > 80.0, "the thermal must move: {moved}");
+    assert!(rms < 15.0, "RMS error {rms:.1} m while the thermal moved {moved:.0} m");
+    // The drift estimate over the tail, averaged, points the right way.
+    // (the true drift wanders too: compare with its own mean over the tail).
+    let (mu, mv, tu, tv) = tail.iter().fold((0.0, 0.0, 0.0, 0.0), |(a, b, c, d), (e, t)| {
+        (a + e.state_mean[2], b + e.state_mean[3], c + t.u_mps, d + t.v_mps)
+    });
+    let n = tail.len() as f64;
+    let (du, dv) = (mu / n - tu / n, mv / n - tv / n);
+    assert!(du.hypot(dv) < 0.4, "drift error ({du:.2}, {dv:.2}) m/s");
+}
+
+#[test]
+fn same_seed_gives_identical_estimates() {
+    for kind in FilterKind::ALL {
+        let strip = |v: Vec<(ThermalEstimate, _)>| {
+            v.into_iter()
+                .map(|(mut e, _)| {
+                    e.update_time_us = 0.0;
+                    e
+                })
+                .collect::<Vec<_>>()
+        };
+        let a = strip(run(&config(kind, 200), SyntheticConfig::default(), 5, 30.0));
+        let b = strip(run(&config(kind, 200), SyntheticConfig::default(), 5, 30.0));
+        let c = strip(run(&config(kind, 200), SyntheticConfig::default(), 6, 30.0));
+        assert_eq!(a.len(), 150, "an update every 10 ticks, the first at tick 0");
+        assert_eq!(a, b, "{kind}");
+        assert_ne!(a, c, "{kind}: another seed must differ");
+        for (i, e) in a.iter().enumerate() {
+            assert_eq!(e.header.seq, i as u64);
+            assert_eq!(e.header.tick, 10 * i as u64);
+            assert_eq!(e.measurements_used, if i == 0 { 1 } else { 10 });
+        }
+    }
+}
+
+#[test]
+fn low_variance_resampling_keeps_expected_copy_counts() {
+    let mut rng = Pcg64Mcg::seed_from_u64(1);
+    let n = 50;
+    let mut w: Vec<f64> = (0..n).map(|_| rng.random::<f64>().powi(3)).collect();
+    let s: f64 = w.iter().sum();
+    w.iter_mut().for_each(|x| *x /= s);
+    let mut idx = vec![0u32; n];
+    let mut mean = vec![0.0; n];
+    let trials = 20_000;
+    for _ in 0..trials {
+        resample::low_variance(&w, rng.random(), &mut idx);
+        let mut counts = vec![0usize; n];
+        for &i in &idx {
+            counts[i as usize] += 1;
+        }
+        for i in 0..n {
+            let e = n as f64 * w[i];
+            // Each copy count is ⌊N w⌋ or ⌈N w⌉ (rounding slack 1e-9).
+            assert!(
+                counts[i] as f64 >= (e - 1e-9).floor() && counts[i] as f64 <= (e + 1e-9).ceil(),
+                "particle {i}: {} copies, expected {e:.3}",
+                counts[i]
+            );
+            mean[i] += counts[i] as f64 / trials as f64;
+        }
+    }
+    for i in 0..n {
+        let e = n as f64 * w[i];
+        // Bernoulli on the fractional part: σ ≤ 0.5/√trials ≈ 0.0035.
+        assert!((mean[i] - e).abs() < 0.02, "particle {i}: mean {} vs {e}", mean[i]);
+    }
+}
+
+#[test]
+fn jitter_covariance_is_h2_s() {
+    let mut rng = Pcg64Mcg::seed_from_u64(2);
+    // A random SPD S with the states' scales.
+    let scales = [40.0, 30.0, 0.5, 0.4, 200.0, 0.5];
+    let mut a = Matrix6::<f64>::zeros();
+    for r in 0..6 {
+        for c in 0..6 {
+            a[(r, c)] = StandardNormal.sample(&mut rng);
+        }
+    }
+    let mut s = a * a.transpose() + Matrix6::identity();
+    for r in 0..6 {
+        for c in 0..6 {
+            s[(r, c)] *= scales[r] * scales[c];
+        }
+    }
+    let (d, fallback) = regularize::covariance_factor(&s);
+    assert!(!fallback);
+    let h = 0.15 * regularize::h_opt(600);
+    let n = 200_000;
+    let mut acc = Matrix6::<f64>::zeros();
+    for _ in 0..n {
+        let mut x = [0.0; 6];
+        let eps: [f64; 6] = std::array::from_fn(|_| StandardNormal.sample(&mut rng));
+        regularize::jitter(&mut x, h, &d, &eps);
+        for r in 0..6 {
+            for c in 0..6 {
+                acc[(r, c)] += x[r] * x[c];
+            }
+        }
+    }
+    acc /= n as f64;
+    let want = s * (h * h);
+    for r in 0..6 {
+        for c in 0..6 {
+            // Monte Carlo σ of a covariance entry: √((S_rr S_cc + S_rc²)/n) h².
+            let sd = ((want[(r, r)] * want[(c, c)] + want[(r, c)].powi(2)) / n as f64).sqrt();
+            assert!(
+                (acc[(r, c)] - want[(r, c)]).abs() < 5.0 * sd,
+                "({r},{c}): {} vs {}",
+                acc[(r, c)],
+                want[(r, c)]
+            );
+        }
+    }
+}
+
+#[test]
+fn covariance_fallback_for_a_collapsed_cloud() {
+    let (d, fallback) = regularize::covariance_factor(&Matrix6::zeros());
+    assert!(fallback);
+    assert!(d.iter().all(|v| v.is_finite()));
+    assert!((d[(0, 0)] - regularize::COV_FLOOR[0]).abs() < 1e-12);
+    let mut bad = Matrix6::identity();
+    bad[(2, 3)] = f64::NAN;
+    let (d, fallback) = regularize::covariance_factor(&bad);
+    assert!(fallback && d.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn injection_rises_when_likelihood_drops_and_falls_back() {
+    let cfg = config(FilterKind::Apf, 600);
+    let syn = SyntheticConfig::stationary_circle();
+    let mut f = ThermalFilter::new(&cfg, syn.mass_kg, 9);
+    let mut s = SyntheticStream::new(syn);
+    let phase = |f: &mut ThermalFilter, s: &mut SyntheticStream, secs: f64, offset: f64| {
+        let mut inj = Vec::new();
+        for _ in 0..(secs * 50.0) as usize {
+            let mut x = s.sample();
+            x.energy.energy_rate_w += offset;
+            if let Some(e) = f.handle(&x.energy, &x.nav) {
+                inj.push(e.injected_fraction);
+            }
+        }
+        inj
+    };
+    let settled = phase(&mut f, &mut s, 120.0, 0.0);
+    let quiet: f64 = settled[settled.len() - 50..].iter().sum::<f64>() / 50.0;
+    // The measurements stop matching any hypothesis: a constant +150 W offset.
+    let bad = phase(&mut f, &mut s, 4.0, 150.0);
+    let peak = bad.iter().cloned().fold(0.0, f64::max);
+    let back = phase(&mut f, &mut s, 60.0, 0.0);
+    let after: f64 = back[back.len() - 50..].iter().sum::<f64>() / 50.0;
+    assert!(quiet < 0.02, "settled injection {quiet}");
+    assert!(peak > 0.2, "injection must rise when the likelihood drops: {peak}");
+    assert!(after < 0.02, "and fall back: {after}");
+}
+
+#[test]
+fn bad_measurements_are_rejected_and_never_poison_the_state() {
+    let cfg = config(FilterKind::Rapf, 300);
+    let syn = SyntheticConfig::stationary_circle();
+    let mut f = ThermalFilter::new(&cfg, syn.mass_kg, 4);
+    let mut s = SyntheticStream::new(syn);
+    let mut rejected = 0;
+    let mut last = None;
+    for k in 0..3000 {
+        let mut x = s.sample();
+        match k % 7 {
+            1 => x.energy.energy_rate_w = f64::NAN,
+            2 => x.nav.position_ned_m[0] = f64::INFINITY,
+            3 => x.nav.position_ned_m[2] = 5.0, // below ground
+            4 => x.energy.energy_rate_w = 1.0e6,
+            _ => {}
+        }
+        if (1..=4).contains(&(k % 7)) {
+            rejected += 1;
+        }
+        if let Some(e) = f.handle(&x.energy, &x.nav) {
+            assert_eq!(e.rejected_measurements, rejected, "counted at the update");
+            let j = serde_json::to_string(&e).unwrap();
+            assert!(!j.contains("null") && !j.contains("NaN"), "{j}");
+            assert!(e.trust.is_finite() && (0.0..=1.0).contains(&e.trust));
+            last = Some(e);
+        }
+    }
+    assert_eq!(f.rejected_measurements(), rejected);
+    let e = last.unwrap();
+    // Still converges on the good 3/7 of the data.
+    let d = e.state_mean[0].hypot(e.state_mean[1]);
+    assert!(d < 15.0, "error {d}");
+    // Time going backwards is refused.
+    let mut x = s.sample();
+    x.energy.header.sim_time_ns = 0;
+    assert!(f.handle(&x.energy, &x.nav).is_none());
+    assert_eq!(f.rejected_measurements(), rejected + 1);
+}
+
+#[test]
+fn cloud_is_decimated_and_normalised() {
+    let cfg = config(FilterKind::Rapf, 1000);
+    let syn = SyntheticConfig::stationary_circle();
+    let mut f = ThermalFilter::new(&cfg, syn.mass_kg, 4);
+    let mut out = Vec::new();
+    f.cloud(100, &mut out);
+    assert!(out.is_empty(), "no cloud before the first measurement");
+    let mut s = SyntheticStream::new(syn);
+    for _ in 0..500 {
+        let x = s.sample();
+        f.handle(&x.energy, &x.nav);
+    }
+    f.cloud(300, &mut out);
+    assert!(out.len() <= 300 && out.len() >= 250, "{}", out.len());
+    let total: f64 = out.iter().map(|p| p.weight).sum();
+    assert!((total - 1.0).abs() < 1e-9);
+}
+
+/// A bootstrap PF on `x' = a x + q`, `z = x + r` (scalar, Gaussian) against the
+/// Kalman filter: the machinery (normalise, low-variance resampling) must reproduce the
+/// exact posterior mean within Monte Carlo error.
+#[test]
+fn bootstrap_pf_matches_kalman_on_linear_gaussian_model() {
+    let (a, q_sd, r_sd) = (0.95f64, 1.0f64, 2.0f64);
+    let n = 20_000;
+    let mut rng = Pcg64Mcg::seed_from_u64(3);
+    let normal = |rng: &mut Pcg64Mcg| -> f64 { StandardNormal.sample(rng) };
+    // Truth and measurements.
+    let mut x_true = 0.0;
+    let zs: Vec<f64> = (0..60)
+        .map(|_| {
+            x_true = a * x_true + q_sd * normal(&mut rng);
+            x_true + r_sd * normal(&mut rng)
+        })
+        .collect();
+    // Kalman filter, prior N(0, 4).
+    let (mut m, mut p) = (0.0, 4.0);
+    // PF.
+    let mut xs: Vec<f64> = (0..n).map(|_| 2.0 * normal(&mut rng)).collect();
+    let mut next = vec![0.0; n];
+    let (mut la, ls) = (vec![0.0; n], vec![1.0 / r_sd; n]);
+    let mut w = vec![0.0; n];
+    let mut idx = vec![0u32; n];
+    let mut worst_z = 0.0f64;
+    for &z in &zs {
+        m *= a;
+        p = a * a * p + q_sd * q_sd;
+        let k = p / (p + r_sd * r_sd);
+        m += k * (z - m);
+        p *= 1.0 - k;
+        for (x, l) in xs.iter_mut().zip(la.iter_mut()) {
+            *x = a * *x + q_sd * normal(&mut rng);
+            let nu = (z - *x) / r_sd;
+            *l = -0.5 * nu * nu;
+        }
+        resample::normalise(&la, &ls, &mut w).unwrap();
+        let pf_mean: f64 = xs.iter().zip(&w).map(|(x, w)| x * w).sum();
+        let ess = resample::effective_sample_size(&w);
+        // Monte Carlo standard error of the weighted mean ≈ √(P / ESS).
+        let se = (p / ess).sqrt();
+        worst_z = worst_z.max((pf_mean - m).abs() / se);
+        resample::low_variance(&w, rng.random(), &mut idx);
+        for (o, &i) in next.iter_mut().zip(&idx) {
+            *o = xs[i as usize];
+        }
+        std::mem::swap(&mut xs, &mut next);
+    }
+    // 60 steps; resampling noise accumulates a little beyond the one-step error.
+    assert!(worst_z < 4.5, "PF mean off the Kalman mean by {worst_z:.2} standard errors");
+}

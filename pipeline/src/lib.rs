@@ -1,0 +1,313 @@
+//! The in-process pipeline: every component core composed tick by tick, and the run
+//! summary ([`summary`]).
+//!
+//! This is THE one place the composition order lives. The multi-process lockstep bench
+//! wraps the same cores as separate processes and must reproduce exactly what this
+//! module does, message for message.
+//!
+//! # What each core sees at tick `k` (d = `clock.command_latency_ticks` ≥ 1)
+//!
+//! 1. **sim-plant** ([`Plant::step`]) gets the [`GuidanceCommand`] produced at tick
+//!    `k − d` (none for `k < d`: it keeps its initial command, wings level at cruise
+//!    speed) and publishes `PlantTruth` of tick `k` (tick 0 is the initial state; tick
+//!    `k ≥ 1` integrates from `k − 1` to `k`).
+//! 2. **sensor-bridge** ([`SensorBridge::step`]) gets `PlantTruth[k]` and publishes, at
+//!    tick `k`, `NavState` and `AirData` carrying the truth of tick
+//!    `k − sensors.latency_ticks` (nothing before that exists; either may be dropped).
+//! 3. **energy-estimator** ([`EnergyEstimator::step`]) gets the `NavState` and
+//!    `AirData` published at tick `k` (those that were not dropped) and publishes
+//!    `EnergyRate` of tick `k` when it has a matching, valid pair.
+//! 4. **thermal-rapf** ([`ThermalFilter::handle`]) is called at tick `k` only if an
+//!    `EnergyRate` was published at tick `k`, with that `EnergyRate` and the `NavState`
+//!    published at tick `k` (the one it was computed from); it publishes a
+//!    `ThermalEstimate` at tick `k` when an update is due (at `filter.update_hz`).
+//! 5. **soaring-guidance** ([`Guidance::step`]) gets the `NavState` published at tick
+//!    `k` (if any; it keeps the last one otherwise), the `ThermalEstimate` published at
+//!    tick `k` (if any) and — only when `guidance.target = truth` — `PlantTruth[k]`
+//!    (for the true thermal centre, the paper's set-up); it publishes the
+//!    `GuidanceCommand` of tick `k`, which acts on the plant at tick `k + d`.
+//!
+//! Every message's header carries `tick = k`; `sim_time_ns` is the tick's time, except
+//! for the sensor messages, whose `sim_time_ns` is the time of the truth they carry
+//! (the measurement instant; `EnergyRate.source_time_ns` repeats it).
+//!
+//! # The end of a run
+//! Ticks run from 0 to `scenario.total_ticks()` inclusive (`duration_s` of sim time).
+//! The run also ends after the tick in which the plant touches the ground or leaves
+//! the region; that tick is still handled by every core and returned. The next
+//! [`Pipeline::step`] returns `None`, and [`Pipeline::end`] says why.
+//!
+//! The particle cloud and the health topics are not produced in-process (they are
+//! observability of the process shells, not inputs of any core).
+
+pub mod summary;
+
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
+use updraft_energy_estimator::EnergyEstimator;
+use updraft_interfaces::{
+    AirData, EnergyRate, GuidanceCommand, GuidanceTarget, NavState, PlantTruth, Scenario,
+    ScenarioError, ThermalEstimate, streams,
+};
+use updraft_sensor_bridge::SensorBridge;
+use updraft_sim_plant::{EndReason, Plant, PlantError};
+use updraft_soaring_guidance::Guidance;
+use updraft_thermal_rapf::ThermalFilter;
+
+pub use summary::{RunSummary, summarize};
+
+/// Why a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunEnd {
+    /// The scenario's duration was reached.
+    DurationReached,
+    /// The aircraft touched the ground.
+    GroundContact,
+    /// The aircraft left the region.
+    LeftRegion,
+}
+
+impl RunEnd {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::DurationReached => "duration-reached",
+            Self::GroundContact => "ground-contact",
+            Self::LeftRegion => "left-region",
+        }
+    }
+}
+
+impl std::fmt::Display for RunEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl From<EndReason> for RunEnd {
+    fn from(r: EndReason) -> Self {
+        match r {
+            EndReason::GroundContact => Self::GroundContact,
+            EndReason::LeftRegion => Self::LeftRegion,
+        }
+    }
+}
+
+/// Every message produced in one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TickMessages {
+    pub tick: u64,
+    pub truth: PlantTruth,
+    pub nav: Option<NavState>,
+    pub air: Option<AirData>,
+    pub energy: Option<EnergyRate>,
+    pub estimate: Option<ThermalEstimate>,
+    pub command: GuidanceCommand,
+}
+
+/// Every message of a whole run, per topic in tick order, and why it ended.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct RunRecord {
+    pub truths: Vec<PlantTruth>,
+    pub navs: Vec<NavState>,
+    pub airs: Vec<AirData>,
+    pub energies: Vec<EnergyRate>,
+    pub estimates: Vec<ThermalEstimate>,
+    pub commands: Vec<GuidanceCommand>,
+    /// `None` only for an empty record.
+    pub end: Option<RunEnd>,
+}
+
+impl RunRecord {
+    /// Number of messages of every topic.
+    pub fn message_count(&self) -> u64 {
+        (self.truths.len()
+            + self.navs.len()
+            + self.airs.len()
+            + self.energies.len()
+            + self.estimates.len()
+            + self.commands.len()) as u64
+    }
+
+    /// The summary of this run (the end reason filled in).
+    pub fn summary(&self, scenario: &Scenario) -> RunSummary {
+        let mut s = summarize(
+            scenario,
+            &self.truths,
+            &self.estimates,
+            &self.energies,
+            &self.navs,
+        );
+        s.end_reason = self.end.map(|e| e.name().to_string());
+        s.messages.recorded = self.message_count();
+        s
+    }
+
+    fn push(&mut self, m: &TickMessages) {
+        self.truths.push(m.truth);
+        self.navs.extend(m.nav);
+        self.airs.extend(m.air);
+        self.energies.extend(m.energy);
+        self.estimates.extend(m.estimate);
+        self.commands.push(m.command);
+    }
+}
+
+/// A pipeline that could not be built.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PipelineError {
+    Scenario(ScenarioError),
+    Plant(PlantError),
+}
+
+impl std::fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Scenario(e) => write!(f, "{e}"),
+            Self::Plant(e) => write!(f, "cannot build the plant: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for PipelineError {}
+
+/// The in-process composition of every core.
+#[derive(Debug)]
+pub struct Pipeline {
+    scenario: Scenario,
+    plant: Plant,
+    sensors: SensorBridge,
+    energy: EnergyEstimator,
+    filter: ThermalFilter,
+    guidance: Guidance,
+    /// Commands produced but not yet acting, oldest first (at most d).
+    pending: VecDeque<GuidanceCommand>,
+    latency_ticks: usize,
+    tick: u64,
+    last_tick: u64,
+    end: Option<RunEnd>,
+}
+
+impl Pipeline {
+    /// Builds every core from the scenario (validated first) and its seed.
+    pub fn new(scenario: &Scenario) -> Result<Self, PipelineError> {
+        scenario.validate().map_err(PipelineError::Scenario)?;
+        let seed = scenario.seed;
+        let plant = Plant::new(scenario, streams::derive_seed(seed, streams::PLANT))
+            .map_err(PipelineError::Plant)?;
+        let d = scenario.clock.command_latency_ticks.max(1) as usize;
+        Ok(Self {
+            scenario: scenario.clone(),
+            plant,
+            sensors: SensorBridge::new(scenario, streams::derive_seed(seed, streams::SENSORS)),
+            energy: EnergyEstimator::new(scenario),
+            filter: ThermalFilter::new(
+                &scenario.filter,
+                scenario.aircraft.mass_kg,
+                streams::derive_seed(seed, streams::FILTER),
+            ),
+            guidance: Guidance::new(scenario, streams::derive_seed(seed, streams::GUIDANCE)),
+            pending: VecDeque::with_capacity(d + 1),
+            latency_ticks: d,
+            tick: 0,
+            last_tick: scenario.total_ticks(),
+            end: None,
+        })
+    }
+
+    /// The scenario the pipeline was built from.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Why the run ended (`None` while it runs).
+    pub fn end(&self) -> Option<RunEnd> {
+        self.end
+    }
+
+    /// The filter core (e.g. for its particle cloud).
+    pub fn filter(&self) -> &ThermalFilter {
+        &self.filter
+    }
+
+    /// The plant core (e.g. for its drag and propulsion work).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// Runs one tick; `None` once the run has ended.
+    pub fn step(&mut self) -> Option<TickMessages> {
+        if self.end.is_some() {
+            return None;
+        }
+        let k = self.tick;
+        let command = if self.pending.len() >= self.latency_ticks {
+            self.pending.pop_front()
+        } else {
+            None
+        };
+        let truth = match self.plant.step(command.as_ref()) {
+            Ok(t) => t,
+            Err(r) => {
+                self.end = Some(r.into());
+                return None;
+            }
+        };
+        let t_ns = truth.header.sim_time_ns;
+        let sensed = self.sensors.step(&truth);
+        let energy = self
+            .energy
+            .step(k, t_ns, sensed.nav.as_ref(), sensed.air.as_ref());
+        let estimate = match (&energy, &sensed.nav) {
+            (Some(e), Some(n)) => self.filter.handle(e, n),
+            _ => None,
+        };
+        let truth_for_guidance =
+            (self.scenario.guidance.target == GuidanceTarget::Truth).then_some(&truth);
+        let command = self.guidance.step(
+            k,
+            t_ns,
+            sensed.nav.as_ref(),
+            truth_for_guidance,
+            estimate.as_ref(),
+        );
+        self.pending.push_back(command);
+        self.tick += 1;
+        if let Some(r) = self.plant.ended() {
+            self.end = Some(r.into());
+        } else if k >= self.last_tick {
+            self.end = Some(RunEnd::DurationReached);
+        }
+        Some(TickMessages {
+            tick: k,
+            truth,
+            nav: sensed.nav,
+            air: sensed.air,
+            energy,
+            estimate,
+            command,
+        })
+    }
+}
+
+/// Runs a whole scenario in-process and returns every message and the end reason.
+pub fn run(scenario: &Scenario) -> Result<RunRecord, PipelineError> {
+    let mut p = Pipeline::new(scenario)?;
+    let n = scenario.total_ticks() as usize + 1;
+    let per_update = scenario.ticks_per_filter_update() as usize;
+    let mut rec = RunRecord {
+        truths: Vec::with_capacity(n),
+        navs: Vec::with_capacity(n),
+        airs: Vec::with_capacity(n),
+        energies: Vec::with_capacity(n),
+        estimates: Vec::with_capacity(n / per_update + 2),
+        commands: Vec::with_capacity(n),
+        end: None,
+    };
+    while let Some(m) = p.step() {
+        rec.push(&m);
+    }
+    rec.end = p.end();
+    Ok(rec)
+}

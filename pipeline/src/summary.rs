@@ -1,0 +1,412 @@
+//! The run summary: ONE implementation, computed from message slices only, used by
+//! `updraft sim`, `updraft run`, `updraft log summary` (rebuilt from MCAP messages) and
+//! the campaign.
+//!
+//! Definitions (issue 4; every figure is `None`/`null` when its inputs are missing,
+//! never NaN):
+//! - **Localization error** of an estimate: horizontal distance between its centre
+//!   (`state_mean[0..2]`) and the true centre, at the estimate's tick, of the true
+//!   thermal nearest to the estimated centre (the only one with one thermal).
+//! - **Steady-state window**: estimates with sim time ≥ `scenario.steady_state_start_s`.
+//!   `loc_err_m`, `strength_err_*` and `locked_fraction` are over this window.
+//! - **Locked run**: error < [`LOCK_RADIUS_M`] for at least [`LOCK_FRACTION`] of the
+//!   window's estimates (each estimate stands for one filter period of the window).
+//! - **Lock time**: the earliest estimate time `t` after which the error stays below
+//!   [`LOCK_RADIUS_M`] for at least [`LOCK_FRACTION`] of the estimates in `[t, end]`,
+//!   the estimate at `t` itself included and below it, with at least
+//!   [`LOCK_MIN_SPAN_S`] of run left after `t`; `None` if there is no such `t`.
+//! - **Strength error**: `|strength_w − m g wc_true|` (W) and `|strength_mps − wc_true|`
+//!   (m/s), `wc_true` of the same true thermal at the aircraft's height.
+//! - **Ėa residual**: measured `energy_rate_w` minus the truth's
+//!   `expected_energy_rate_w` at the measurement's source time, over the whole run.
+//! - **Trust calibration**: mean localization error of all estimates with trust ≥
+//!   `filter.lock_trust` vs below it; over the window, how many estimates were trusted
+//!   and how many of those were ≥ 30 m off (wrong locks).
+//! - **Climb**: height and total-energy change from the first to the last truth, and
+//!   the propulsion energy `Σ P Δt` spent in between.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use updraft_interfaces::{EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate};
+use updraft_models::G_MPS2;
+
+/// Error radius of a lock, m.
+pub const LOCK_RADIUS_M: f64 = 30.0;
+/// Fraction of the time the error must stay under [`LOCK_RADIUS_M`].
+pub const LOCK_FRACTION: f64 = 0.9;
+/// A lock time needs at least this much run after it, s.
+pub const LOCK_MIN_SPAN_S: f64 = 60.0;
+
+/// Mean, standard deviation and 95th percentile.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+    pub p95: Option<f64>,
+    pub count: u64,
+}
+
+/// Mean, standard deviation and root mean square of a signed residual.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Residual {
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+    pub rms: Option<f64>,
+    pub count: u64,
+}
+
+/// Mean localization error with trust high and low.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrustCalibration {
+    /// The threshold (`filter.lock_trust`).
+    pub threshold: f64,
+    pub high_trust_err_m: Option<f64>,
+    pub low_trust_err_m: Option<f64>,
+    /// Fraction of the estimates with trust at or above the threshold.
+    pub high_trust_fraction: Option<f64>,
+    /// Estimates of the steady-state window with trust at or above the threshold.
+    pub window_high_trust: u64,
+    /// Of those, the ones whose error is ≥ 30 m: a trusted but wrong estimate.
+    pub window_wrong_locks: u64,
+}
+
+/// Height and energy gained over the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Climb {
+    pub start_altitude_m: Option<f64>,
+    pub end_altitude_m: Option<f64>,
+    pub altitude_gain_m: Option<f64>,
+    pub energy_gain_j: Option<f64>,
+    /// Energy gain as a height, `ΔE / (m g)`, m.
+    pub energy_gain_m: Option<f64>,
+    /// Propulsion energy spent, `Σ P Δt`, J.
+    pub propulsion_energy_j: Option<f64>,
+}
+
+/// Message accounting (filled by the recorder path; in-process nothing is lost).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Messages {
+    pub recorded: u64,
+    pub lost: u64,
+}
+
+/// The run summary.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub scenario: String,
+    pub seed: u64,
+    /// Sim time covered by the truth messages, s.
+    pub duration_s: f64,
+    /// Why the run ended (filled by the caller that knows: pipeline, recorder).
+    pub end_reason: Option<String>,
+    pub steady_state_start_s: f64,
+    pub estimates: u64,
+    pub lock_time_s: Option<f64>,
+    pub locked: Option<bool>,
+    /// Fraction of the window's estimates with error < 30 m.
+    pub locked_fraction: Option<f64>,
+    pub loc_err_m: Stats,
+    pub strength_err_w: Stats,
+    pub strength_err_mps: Stats,
+    /// Signed mean of `strength_w − m g wc_true` over the window, W.
+    pub strength_bias_w: Option<f64>,
+    pub energy_residual_w: Residual,
+    pub trust: TrustCalibration,
+    pub climb: Climb,
+    pub messages: Messages,
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+fn stats(values: &[f64]) -> Stats {
+    let mut values: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let n = values.len();
+    if n == 0 {
+        return Stats::default();
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+    values.sort_by(|a, b| a.total_cmp(b));
+    // Nearest-rank 95th percentile.
+    let rank = ((0.95 * n as f64).ceil() as usize).clamp(1, n);
+    Stats {
+        mean: finite(mean),
+        std: finite(var.sqrt()),
+        p95: finite(values[rank - 1]),
+        count: n as u64,
+    }
+}
+
+fn residual(values: &[f64]) -> Residual {
+    let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    let n = v.len();
+    if n == 0 {
+        return Residual::default();
+    }
+    let mean = v.iter().sum::<f64>() / n as f64;
+    let ms = v.iter().map(|x| x * x).sum::<f64>() / n as f64;
+    let var = (ms - mean * mean).max(0.0);
+    Residual {
+        mean: finite(mean),
+        std: finite(var.sqrt()),
+        rms: finite(ms.sqrt()),
+        count: n as u64,
+    }
+}
+
+/// The truth at or just before `sim_time_ns` (truths in time order).
+fn truth_at(truths: &[PlantTruth], sim_time_ns: u64) -> Option<&PlantTruth> {
+    let i = truths.partition_point(|t| t.header.sim_time_ns <= sim_time_ns);
+    i.checked_sub(1).map(|i| &truths[i])
+}
+
+/// Per-estimate errors against the truth.
+struct Scored {
+    t_s: f64,
+    loc_m: f64,
+    strength_w: f64,
+    strength_mps: f64,
+    trust: f64,
+}
+
+/// Computes the summary from message slices (each in time order).
+pub fn summarize(
+    scenario: &Scenario,
+    truths: &[PlantTruth],
+    estimates: &[ThermalEstimate],
+    energy: &[EnergyRate],
+    nav: &[NavState],
+) -> RunSummary {
+    let mass = truths
+        .first()
+        .map(|t| t.mass_kg)
+        .filter(|m| *m > 0.0 && m.is_finite())
+        .unwrap_or(scenario.aircraft.mass_kg);
+    let mut scored = Vec::with_capacity(estimates.len());
+    for e in estimates {
+        let Some(t) = truth_at(truths, e.header.sim_time_ns) else {
+            continue;
+        };
+        let n = (t.thermal_count as usize).min(t.thermals.len());
+        let (ex, ey) = (e.state_mean[0], e.state_mean[1]);
+        if n == 0 || !ex.is_finite() || !ey.is_finite() {
+            continue;
+        }
+        let th = t.thermals[..n]
+            .iter()
+            .min_by(|a, b| {
+                let da = (a.x_m - ex).hypot(a.y_m - ey);
+                let db = (b.x_m - ex).hypot(b.y_m - ey);
+                da.total_cmp(&db)
+            })
+            .expect("n > 0");
+        scored.push(Scored {
+            t_s: e.header.sim_time_s(),
+            loc_m: (th.x_m - ex).hypot(th.y_m - ey),
+            strength_w: e.strength_w - mass * G_MPS2 * th.wc_mps,
+            strength_mps: e.strength_mps - th.wc_mps,
+            trust: e.trust,
+        });
+    }
+    let scored: Vec<Scored> = scored
+        .into_iter()
+        .filter(|s| s.loc_m.is_finite() && s.strength_w.is_finite() && s.strength_mps.is_finite())
+        .collect();
+
+    let window: Vec<&Scored> = scored
+        .iter()
+        .filter(|s| s.t_s >= scenario.steady_state_start_s)
+        .collect();
+    let loc: Vec<f64> = window.iter().map(|s| s.loc_m).collect();
+    let sw: Vec<f64> = window.iter().map(|s| s.strength_w.abs()).collect();
+    let sm: Vec<f64> = window.iter().map(|s| s.strength_mps.abs()).collect();
+    let bias = (!window.is_empty())
+        .then(|| window.iter().map(|s| s.strength_w).sum::<f64>() / window.len() as f64);
+    let locked_fraction = (!window.is_empty()).then(|| {
+        window.iter().filter(|s| s.loc_m < LOCK_RADIUS_M).count() as f64 / window.len() as f64
+    });
+
+    let end_s = truths.last().map(|t| t.header.sim_time_s()).unwrap_or(0.0);
+    // Lock time: suffix counts of "inside" estimates.
+    let mut lock_time_s = None;
+    let mut inside_after = 0usize;
+    for (i, s) in scored.iter().enumerate().rev() {
+        if s.loc_m < LOCK_RADIUS_M {
+            inside_after += 1;
+        }
+        let total = scored.len() - i;
+        if s.loc_m < LOCK_RADIUS_M
+            && inside_after as f64 >= LOCK_FRACTION * total as f64
+            && end_s - s.t_s >= LOCK_MIN_SPAN_S
+        {
+            lock_time_s = Some(s.t_s);
+        }
+    }
+
+    let residuals: Vec<f64> = energy
+        .iter()
+        .filter_map(|e| {
+            truth_at(truths, e.source_time_ns)
+                .filter(|t| t.header.sim_time_ns == e.source_time_ns)
+                .map(|t| e.energy_rate_w - t.expected_energy_rate_w)
+        })
+        .collect();
+
+    let threshold = scenario.filter.lock_trust;
+    let (hi, lo): (Vec<&Scored>, Vec<&Scored>) = scored.iter().partition(|s| s.trust >= threshold);
+    let mean_err = |v: &[&Scored]| {
+        (!v.is_empty()).then(|| v.iter().map(|s| s.loc_m).sum::<f64>() / v.len() as f64)
+    };
+
+    let climb = match (truths.first(), truths.last()) {
+        (Some(a), Some(b)) => {
+            let de = b.total_energy_j - a.total_energy_j;
+            let mut prop = 0.0;
+            for w in truths.windows(2) {
+                let dt = (w[1]
+                    .header
+                    .sim_time_ns
+                    .saturating_sub(w[0].header.sim_time_ns)) as f64
+                    * 1e-9;
+                prop += w[0].power_w * dt;
+            }
+            Climb {
+                start_altitude_m: finite(-a.position_ned_m[2]),
+                end_altitude_m: finite(-b.position_ned_m[2]),
+                altitude_gain_m: finite(a.position_ned_m[2] - b.position_ned_m[2]),
+                energy_gain_j: finite(de),
+                energy_gain_m: finite(de / (mass * G_MPS2)),
+                propulsion_energy_j: finite(prop),
+            }
+        }
+        _ => Climb::default(),
+    };
+
+    RunSummary {
+        scenario: scenario.name.clone(),
+        seed: scenario.seed,
+        duration_s: end_s,
+        end_reason: None,
+        steady_state_start_s: scenario.steady_state_start_s,
+        estimates: estimates.len() as u64,
+        lock_time_s,
+        locked: locked_fraction.map(|f| f >= LOCK_FRACTION),
+        locked_fraction,
+        loc_err_m: stats(&loc),
+        strength_err_w: stats(&sw),
+        strength_err_mps: stats(&sm),
+        strength_bias_w: bias.and_then(finite),
+        energy_residual_w: residual(&residuals),
+        trust: TrustCalibration {
+            threshold,
+            high_trust_err_m: mean_err(&hi),
+            low_trust_err_m: mean_err(&lo),
+            high_trust_fraction: (!scored.is_empty())
+                .then(|| hi.len() as f64 / scored.len() as f64),
+            window_high_trust: window.iter().filter(|s| s.trust >= threshold).count() as u64,
+            window_wrong_locks: window
+                .iter()
+                .filter(|s| s.trust >= threshold && s.loc_m >= LOCK_RADIUS_M)
+                .count() as u64,
+        },
+        climb,
+        messages: Messages {
+            recorded: (truths.len() + estimates.len() + energy.len() + nav.len()) as u64,
+            lost: 0,
+        },
+    }
+}
+
+struct Opt(Option<f64>, usize, &'static str);
+impl fmt::Display for Opt {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(v) => write!(f, "{:.*}{}", self.1, v, self.2),
+            None => f.write_str("n/a"),
+        }
+    }
+}
+
+impl fmt::Display for RunSummary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let o = |v: Option<f64>, p: usize, u: &'static str| Opt(v, p, u);
+        writeln!(
+            f,
+            "run {:?} (seed {}): {:.1} s, ended: {}",
+            self.scenario,
+            self.seed,
+            self.duration_s,
+            self.end_reason.as_deref().unwrap_or("unknown")
+        )?;
+        writeln!(
+            f,
+            "  estimates            {} ({} in the steady-state window from {} s)",
+            self.estimates, self.loc_err_m.count, self.steady_state_start_s
+        )?;
+        writeln!(
+            f,
+            "  lock time            {}",
+            o(self.lock_time_s, 1, " s")
+                .to_string()
+                .replace("n/a", "never")
+        )?;
+        writeln!(
+            f,
+            "  locked               {} ({} of the window under {LOCK_RADIUS_M} m)",
+            match self.locked {
+                Some(true) => "yes",
+                Some(false) => "no",
+                None => "n/a",
+            },
+            o(self.locked_fraction.map(|v| 100.0 * v), 0, " %")
+        )?;
+        writeln!(
+            f,
+            "  localization error   {} ± {} (p95 {})",
+            o(self.loc_err_m.mean, 1, " m"),
+            o(self.loc_err_m.std, 1, " m"),
+            o(self.loc_err_m.p95, 1, " m")
+        )?;
+        writeln!(
+            f,
+            "  strength error       {} ± {} ({} ± {}), bias {}",
+            o(self.strength_err_w.mean, 1, " W"),
+            o(self.strength_err_w.std, 1, " W"),
+            o(self.strength_err_mps.mean, 2, " m/s"),
+            o(self.strength_err_mps.std, 2, " m/s"),
+            o(self.strength_bias_w, 1, " W")
+        )?;
+        writeln!(
+            f,
+            "  Ėa residual          mean {}, std {}, rms {}",
+            o(self.energy_residual_w.mean, 2, " W"),
+            o(self.energy_residual_w.std, 2, " W"),
+            o(self.energy_residual_w.rms, 2, " W")
+        )?;
+        writeln!(
+            f,
+            "  trust calibration    error {} at trust ≥ {}, {} below ({} of the time high)",
+            o(self.trust.high_trust_err_m, 1, " m"),
+            self.trust.threshold,
+            o(self.trust.low_trust_err_m, 1, " m"),
+            o(self.trust.high_trust_fraction.map(|v| 100.0 * v), 0, " %")
+        )?;
+        writeln!(
+            f,
+            "  climb                {} → {} (gain {}), energy gain {} ({}), motor {}",
+            o(self.climb.start_altitude_m, 1, " m"),
+            o(self.climb.end_altitude_m, 1, " m"),
+            o(self.climb.altitude_gain_m, 1, " m"),
+            o(self.climb.energy_gain_j, 0, " J"),
+            o(self.climb.energy_gain_m, 1, " m"),
+            o(self.climb.propulsion_energy_j, 0, " J")
+        )?;
+        write!(
+            f,
+            "  messages             {} recorded, {} lost",
+            self.messages.recorded, self.messages.lost
+        )
+    }
+}

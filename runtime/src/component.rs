@@ -1,0 +1,155 @@
+//! The bench's component processes: their names, codes and who feeds whom.
+//!
+//! The data graph here is the lockstep contract: a component handles tick `t` once each
+//! of its [`ComponentId::upstream`] components has acknowledged `t`, and after a batch
+//! of ticks it wakes its [`ComponentId::downstream`] components. It mirrors the
+//! in-process pipeline's composition order (plant → sensors → energy → filter →
+//! guidance → plant, `d` ticks later).
+
+use std::fmt;
+use std::str::FromStr;
+
+use updraft_interfaces::component_code;
+
+/// One component process of the bench.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ComponentId {
+    SimPlant,
+    SensorBridge,
+    EnergyEstimator,
+    ThermalRapf,
+    SoaringGuidance,
+    FlightRecorder,
+}
+
+impl ComponentId {
+    /// Every component, in pipeline order.
+    pub const ALL: [ComponentId; 6] = [
+        Self::SimPlant,
+        Self::SensorBridge,
+        Self::EnergyEstimator,
+        Self::ThermalRapf,
+        Self::SoaringGuidance,
+        Self::FlightRecorder,
+    ];
+
+    /// Process name, as in `updraft component <name>` and in service names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::SimPlant => "sim-plant",
+            Self::SensorBridge => "sensor-bridge",
+            Self::EnergyEstimator => "energy-estimator",
+            Self::ThermalRapf => "thermal-rapf",
+            Self::SoaringGuidance => "soaring-guidance",
+            Self::FlightRecorder => "flight-recorder",
+        }
+    }
+
+    /// Code carried in `Health::component` and `TickAck::component`.
+    pub fn code(self) -> u32 {
+        match self {
+            Self::SimPlant => component_code::SIM_PLANT,
+            Self::SensorBridge => component_code::SENSOR_BRIDGE,
+            Self::EnergyEstimator => component_code::ENERGY_ESTIMATOR,
+            Self::ThermalRapf => component_code::THERMAL_RAPF,
+            Self::SoaringGuidance => component_code::SOARING_GUIDANCE,
+            Self::FlightRecorder => component_code::FLIGHT_RECORDER,
+        }
+    }
+
+    /// The component of a code.
+    pub fn from_code(code: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.code() == code)
+    }
+
+    /// Components whose tick acknowledgements (and data) this one waits for before it
+    /// handles a tick. The plant's own input (guidance, `d` ticks late) and the
+    /// barrier are handled by the plant's shell, so it lists none here; the recorder
+    /// waits for everyone.
+    pub fn upstream(self) -> &'static [ComponentId] {
+        match self {
+            Self::SimPlant => &[],
+            Self::SensorBridge => &[Self::SimPlant],
+            Self::EnergyEstimator => &[Self::SensorBridge],
+            Self::ThermalRapf => &[Self::SensorBridge, Self::EnergyEstimator],
+            Self::SoaringGuidance => &[Self::SimPlant, Self::SensorBridge, Self::ThermalRapf],
+            Self::FlightRecorder => &[
+                Self::SimPlant,
+                Self::SensorBridge,
+                Self::EnergyEstimator,
+                Self::ThermalRapf,
+                Self::SoaringGuidance,
+            ],
+        }
+    }
+
+    /// Components to wake after this one has handled a batch of ticks: those that wait
+    /// for it, and the plant where this one closes the loop (guidance). The recorder is
+    /// woken by the plant only (every few ticks, see `lockstep`), so that it batches;
+    /// it wakes the plant back.
+    pub fn downstream(self) -> Vec<ComponentId> {
+        let mut v: Vec<ComponentId> = Self::ALL
+            .into_iter()
+            .filter(|c| *c != Self::FlightRecorder && c.upstream().contains(&self))
+            .collect();
+        // Guidance closes the loop; the recorder's acks release the plant's window.
+        if matches!(self, Self::SoaringGuidance | Self::FlightRecorder) {
+            v.push(Self::SimPlant);
+        }
+        v
+    }
+}
+
+impl fmt::Display for ComponentId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ComponentId {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|c| c.name()).collect();
+            format!(
+                "unknown component {s:?}: expected one of {}",
+                names.join(", ")
+            )
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_and_codes_round_trip() {
+        for c in ComponentId::ALL {
+            assert_eq!(c.name().parse::<ComponentId>().unwrap(), c);
+            assert_eq!(ComponentId::from_code(c.code()), Some(c));
+        }
+        assert!("plant".parse::<ComponentId>().is_err());
+    }
+
+    #[test]
+    fn graph_is_the_pipeline_order() {
+        use ComponentId::*;
+        assert_eq!(SimPlant.downstream(), vec![SensorBridge, SoaringGuidance]);
+        assert_eq!(
+            SensorBridge.downstream(),
+            vec![EnergyEstimator, ThermalRapf, SoaringGuidance]
+        );
+        assert_eq!(ThermalRapf.downstream(), vec![SoaringGuidance]);
+        // Guidance closes the loop: it wakes the plant.
+        assert_eq!(SoaringGuidance.downstream(), vec![SimPlant]);
+        assert_eq!(FlightRecorder.downstream(), vec![SimPlant]);
+        // Every upstream component comes earlier in pipeline order (no cycle but the
+        // plant's delayed input).
+        for c in ComponentId::ALL {
+            for u in c.upstream() {
+                assert!(u < &c, "{u} feeds {c}");
+            }
+        }
+    }
+}

@@ -1,0 +1,140 @@
+//! The one wait of a component process: block on its wake-up listener (an iceoryx2
+//! WaitSet) until an upstream process notifies it, a deadline passes, or a signal
+//! arrives. No busy polling and no sleep loops: between ticks a process uses no CPU.
+//!
+//! The loop also ends the process in order: SIGINT/SIGTERM (iceoryx2's WaitSet wakes
+//! on them), a [`wake_id::SHUTDOWN`] event from `updraft run`, or the parent process
+//! going away (checked at most once a second, on a WaitSet timeout) all return an
+//! [`Exit`] so the shell can finish what is open (the recorder closes its file).
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+
+use crate::RuntimeError;
+use crate::bus::{Wake, wake_id};
+
+/// Longest single wait: the parent-process check runs this often when idle.
+pub const WATCHDOG_PERIOD: Duration = Duration::from_secs(1);
+
+/// Why the shell's step function was called.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wakeup {
+    /// Before the first wait.
+    Start,
+    /// Other processes notified this one (`ready`: some sent [`wake_id::READY`]).
+    Notified { ready: bool },
+    /// The deadline the step asked for passed (or the watchdog period).
+    Timeout,
+}
+
+/// What the step function wants next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Block until notified.
+    Wait,
+    /// Block until notified or until this instant.
+    WaitUntil(Instant),
+    /// Leave the loop: the process is done.
+    Done,
+}
+
+/// How the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// The step function said [`Flow::Done`].
+    Done,
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// `updraft run` asked this process to stop ([`wake_id::SHUTDOWN`]).
+    ShutdownRequested,
+    /// The process that started this one is gone.
+    Orphaned,
+}
+
+/// A process's event loop around its wake-up listener.
+pub struct EventLoop {
+    wake: Wake,
+    parent: u32,
+}
+
+impl EventLoop {
+    pub fn new(wake: Wake) -> Self {
+        Self {
+            wake,
+            parent: std::os::unix::process::parent_id(),
+        }
+    }
+
+    /// Runs `step` at the start and after every wake-up until it says
+    /// [`Flow::Done`] or the process is told to stop.
+    pub fn run(
+        &self,
+        mut step: impl FnMut(Wakeup) -> Result<Flow, RuntimeError>,
+    ) -> Result<Exit, RuntimeError> {
+        let waitset = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| RuntimeError::Ipc(format!("cannot create a WaitSet: {e:?}")))?;
+        let guard = waitset
+            .attach_notification(&self.wake.listener)
+            .map_err(|e| RuntimeError::Ipc(format!("cannot attach the listener: {e:?}")))?;
+        let mut flow = step(Wakeup::Start)?;
+        loop {
+            let timeout = match flow {
+                Flow::Done => return Ok(Exit::Done),
+                Flow::Wait => WATCHDOG_PERIOD,
+                Flow::WaitUntil(t) => t
+                    .saturating_duration_since(Instant::now())
+                    .min(WATCHDOG_PERIOD),
+            };
+            let mut notified = false;
+            let mut ready = false;
+            let mut shutdown = false;
+            let mut listen_err = None;
+            let r = waitset
+                .wait_and_process_once_with_timeout(
+                    |id| {
+                        if id.has_event_from(&guard) {
+                            // Consume every pending notification, or the WaitSet
+                            // would report the listener ready again at once.
+                            if let Err(e) = self.wake.listener.try_wait(|ev| {
+                                notified = true;
+                                match ev.id.as_value() {
+                                    wake_id::READY => ready = true,
+                                    wake_id::SHUTDOWN => shutdown = true,
+                                    _ => {}
+                                }
+                            }) {
+                                listen_err = Some(e);
+                            }
+                        }
+                        CallbackProgression::Continue
+                    },
+                    timeout,
+                )
+                .map_err(|e| RuntimeError::Ipc(format!("WaitSet wait failed: {e:?}")))?;
+            if let Some(e) = listen_err {
+                return Err(RuntimeError::Ipc(format!("listener wait failed: {e:?}")));
+            }
+            match r {
+                WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => {
+                    return Ok(Exit::Signal);
+                }
+                WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {}
+            }
+            if shutdown {
+                return Ok(Exit::ShutdownRequested);
+            }
+            if std::os::unix::process::parent_id() != self.parent {
+                return Ok(Exit::Orphaned);
+            }
+            let wakeup = if notified {
+                Wakeup::Notified { ready }
+            } else {
+                Wakeup::Timeout
+            };
+            flow = step(wakeup)?;
+        }
+    }
+}

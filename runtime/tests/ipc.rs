@@ -1,0 +1,91 @@
+//! The shell's ports and wake-ups between two threads, each with its own node (the
+//! same iceoryx2 code paths as between processes): nothing lost, order kept, the
+//! waiting side blocks until notified, and the ack announces what to take.
+
+use std::thread;
+
+use updraft_interfaces::{PlantTruth, topics};
+use updraft_runtime::{Bus, ComponentId, EventLoop, Flow, topic_index, wake_id};
+
+fn unique_bus(tag: &str) -> String {
+    format!("rt-{tag}-{}", std::process::id())
+}
+
+#[test]
+fn five_hundred_ticks_arrive_in_order_with_their_acks() {
+    // Within one subscriber buffer: this test has no flow control (in the bench the
+    // lockstep barrier provides it), so more would overwrite the oldest.
+    const N: u64 = 500;
+    let bus = unique_bus("order");
+    // The consumer's ports must exist before the producer publishes (as in the
+    // bench, where the plant waits for every ack publisher).
+    let (cbus, _) = Bus::open(&bus, "consumer").unwrap();
+    let mut truth_in = cbus.subscriber::<PlantTruth>(topics::PLANT_TRUTH).unwrap();
+    let mut acks_in = cbus.ack_subscriber(ComponentId::SimPlant).unwrap();
+    let wake = cbus.wake_listener("consumer").unwrap();
+
+    let pbus_name = bus.clone();
+    let producer = thread::spawn(move || {
+        let (pbus, _) = Bus::open(&pbus_name, "producer").unwrap();
+        let out = pbus.publisher::<PlantTruth>(topics::PLANT_TRUTH).unwrap();
+        let mut ack = pbus.ack_publisher(ComponentId::SimPlant).unwrap();
+        let waker = pbus.waker("consumer").unwrap();
+        for k in 0..N {
+            let mut t = PlantTruth::default();
+            t.header.tick = k;
+            t.header.seq = k;
+            t.airspeed_mps = k as f64 * 0.5;
+            let mut published = [0u32; 8];
+            out.send(&t, &mut published).unwrap();
+            ack.send(k, k * 20_000_000, published, 0).unwrap();
+            // Batches of 10 ticks per wake-up.
+            if k % 10 == 9 {
+                waker.notify(wake_id::DATA).unwrap();
+            }
+        }
+    });
+
+    let mut seen = 0u64;
+    let mut wakeups = 0u64;
+    let ev = EventLoop::new(wake);
+    ev.run(|_| {
+        wakeups += 1;
+        let mut acks = Vec::new();
+        acks_in.drain(|a| acks.push(a)).unwrap();
+        truth_in.drain().unwrap();
+        for a in acks {
+            assert_eq!(a.header.tick, seen);
+            let n = a.published[topic_index(topics::PLANT_TRUTH)];
+            assert_eq!(n, 1);
+            let t = truth_in.take(n).unwrap().unwrap();
+            assert_eq!(t.header.tick, seen);
+            assert_eq!(t.airspeed_mps, seen as f64 * 0.5);
+            seen += 1;
+        }
+        Ok(if seen == N { Flow::Done } else { Flow::Wait })
+    })
+    .unwrap();
+    producer.join().unwrap();
+    assert_eq!(seen, N);
+    // Woken per batch, not per message (plus the start call).
+    assert!(wakeups <= N / 10 + 2, "{wakeups} wake-ups");
+}
+
+#[test]
+fn an_ack_publisher_marks_its_process_connected() {
+    let bus = unique_bus("ready");
+    let (a, _) = Bus::open(&bus, "a").unwrap();
+    let watch = a.ack_subscriber(ComponentId::ThermalRapf).unwrap();
+    assert!(!watch.is_connected());
+    let (b, _) = Bus::open(&bus, "b").unwrap();
+    let ack = b.ack_publisher(ComponentId::ThermalRapf).unwrap();
+    assert!(watch.is_connected());
+    drop(ack);
+    assert!(!watch.is_connected());
+}
+
+#[test]
+fn bad_bus_names_are_refused() {
+    assert!(Bus::open("a/b", "x").is_err());
+    assert!(Bus::open("", "x").is_err());
+}

@@ -1,0 +1,53 @@
+//! `updraft bench`: benchmarks.
+//!
+//! `updraft bench filter --kind rapf --particles N [--updates K] [--json]` times K full
+//! filter updates (propagate, weigh, resample, regularize, inject, estimate) on the
+//! estimator crate's fixed synthetic measurement stream, on this thread, and prints the
+//! median, 90th percentile and maximum in µs.
+
+use clap::{Args, Subcommand};
+use updraft_interfaces::FilterKind;
+
+use crate::CliResult;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Time full updates of the thermal estimator on a fixed synthetic stream.
+    Filter(FilterArgs),
+}
+
+#[derive(Args)]
+pub struct FilterArgs {
+    /// Filter kind: pf, apf, rpf or rapf.
+    #[arg(long, default_value = "rapf")]
+    kind: FilterKind,
+    /// Number of particles N.
+    #[arg(long, default_value_t = 600)]
+    particles: u32,
+    /// Number of timed updates K (after 50 untimed warm-up updates).
+    #[arg(long, default_value_t = 1000)]
+    updates: u32,
+    /// Print one JSON object instead of a line of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(c: BenchCommand) -> CliResult {
+    match c {
+        BenchCommand::Filter(a) => {
+            if a.particles == 0 || a.updates == 0 {
+                return Err("--particles and --updates must be at least 1".into());
+            }
+            let r = updraft_thermal_rapf::bench::run(a.kind, a.particles, a.updates, 50);
+            if a.json {
+                println!("{}", r.to_json());
+            } else {
+                println!(
+                    "{} with {} particles, {} updates: median {:.1} µs, p90 {:.1} µs, max {:.1} µs",
+                    r.kind, r.particles, r.updates, r.median_us, r.p90_us, r.max_us
+                );
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,496 @@
+//! `updraft log`: inspect a recorded MCAP flight log — what it holds, how the
+//! estimator did against the truth recorded with it, its figures, and its topics as
+//! CSV or JSON lines.
+//!
+//! Reading never panics on a bad file: a truncated file (recorder killed) or a damaged
+//! chunk gives a partial result and a warning on stderr; a file that is not MCAP is an
+//! error naming the file.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use clap::{Subcommand, ValueEnum};
+use updraft_flight_recorder::export::ExportError;
+use updraft_flight_recorder::export::{ExportFormat, export_topic};
+use updraft_flight_recorder::plot::flight::flight_plots;
+use updraft_flight_recorder::{FlightLog, LogError};
+use updraft_interfaces::{EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate, topics};
+use updraft_pipeline::summary::summarize;
+
+use crate::CliResult;
+
+#[derive(Subcommand)]
+pub enum LogCommand {
+    /// Channels, schemas, message counts and rates, time range, loss counts, scenario
+    /// and version.
+    Info {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Also print the recorded scenario TOML in full.
+        #[arg(long)]
+        scenario: bool,
+    },
+    /// The estimator against the truth recorded in the same file (the run summary).
+    Summary {
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Figures: map.{png,svg} and timeseries.{png,svg}.
+    Plot {
+        file: PathBuf,
+        /// Output folder (created if missing).
+        #[arg(long, default_value = "plots")]
+        out: PathBuf,
+    },
+    /// One topic as CSV or JSON lines.
+    Export {
+        file: PathBuf,
+        /// Topic name, e.g. thermal/estimate (`updraft log info` lists them).
+        #[arg(long)]
+        topic: String,
+        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        format: Format,
+        /// Output file; standard output when absent.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Format {
+    Csv,
+    Jsonl,
+}
+
+pub fn run(cmd: LogCommand) -> CliResult {
+    match cmd {
+        LogCommand::Info { file, scenario } => {
+            let log = open(&file)?;
+            print!("{}", info_text(&log, &file, scenario));
+            Ok(())
+        }
+        LogCommand::Summary { file, json } => {
+            let log = open(&file)?;
+            let s = log_summary(&log);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&s.to_json())?);
+            } else {
+                print!("{}", s.to_text());
+            }
+            Ok(())
+        }
+        LogCommand::Plot { file, out } => {
+            let log = open(&file)?;
+            if log.message_count() == 0 {
+                return Err(format!("{} holds no messages to plot", file.display()).into());
+            }
+            for f in flight_plots(&log, &out)? {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
+        LogCommand::Export {
+            file,
+            topic,
+            format,
+            out,
+        } => {
+            let log = open(&file)?;
+            let format = match format {
+                Format::Csv => ExportFormat::Csv,
+                Format::Jsonl => ExportFormat::Jsonl,
+            };
+            let written = match &out {
+                Some(path) => {
+                    let f = std::fs::File::create(path)
+                        .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+                    let mut w = std::io::BufWriter::new(f);
+                    let s = export_topic(&log, &topic, format, &mut w);
+                    s.and_then(|s| w.flush().map(|_| s).map_err(ExportError::Io))
+                }
+                None => {
+                    let stdout = std::io::stdout();
+                    let mut w = std::io::BufWriter::new(stdout.lock());
+                    let s = export_topic(&log, &topic, format, &mut w);
+                    s.and_then(|s| w.flush().map(|_| s).map_err(ExportError::Io))
+                }
+            };
+            let stats = match written {
+                Ok(s) => s,
+                // `updraft log export … | head`: the reader left; not an error.
+                Err(ExportError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                    return Ok(());
+                }
+                Err(e) => return Err(e.into()),
+            };
+            if let Some(path) = &out {
+                eprintln!(
+                    "wrote {} rows from {} {topic} messages to {}",
+                    stats.rows,
+                    stats.messages,
+                    path.display()
+                );
+            }
+            if stats.skipped > 0 {
+                eprintln!(
+                    "warning: {} messages were not JSON and were skipped",
+                    stats.skipped
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Opens a log and reports its reading warnings on stderr.
+fn open(file: &Path) -> Result<FlightLog, Box<dyn std::error::Error>> {
+    let log = FlightLog::open(file).map_err(|e| match e {
+        LogError::Io(..) => e.to_string(),
+        LogError::NotMcap(_) => format!("{}: {e}", file.display()),
+    })?;
+    for w in log.warnings() {
+        eprintln!("warning: {}: {w}", file.display());
+    }
+    Ok(log)
+}
+
+fn fmt_time_s(ns: u64) -> String {
+    format!("{:.3} s", ns as f64 * 1e-9)
+}
+
+/// The text of `updraft log info`.
+pub fn info_text(log: &FlightLog, file: &Path, full_scenario: bool) -> String {
+    let mut s = String::new();
+    let mut line = |t: String| {
+        s.push_str(&t);
+        s.push('\n');
+    };
+    line(format!(
+        "file        {} ({} bytes, {})",
+        file.display(),
+        log.file_size(),
+        if log.is_complete() {
+            "complete"
+        } else {
+            "NOT finished: partial read"
+        }
+    ));
+    line(format!(
+        "version     {}",
+        log.software_version()
+            .unwrap_or("unknown (no `updraft` metadata record)")
+    ));
+    match log.scenario() {
+        Ok(sc) => line(format!(
+            "scenario    {:?}, seed {}, {} s, filter {} with {} particles at {} Hz, plant {} Hz",
+            sc.name,
+            sc.seed,
+            sc.duration_s,
+            sc.filter.kind,
+            sc.filter.particles,
+            sc.filter.update_hz,
+            sc.clock.plant_hz
+        )),
+        Err(e) => line(format!("scenario    {e}")),
+    }
+    match log.time_range_ns() {
+        Some((a, b)) => line(format!(
+            "time        {} to {} (sim time, {:.3} s)",
+            fmt_time_s(a),
+            fmt_time_s(b),
+            (b - a) as f64 * 1e-9
+        )),
+        None => line("time        no messages".into()),
+    }
+    line(format!(
+        "messages    {} on {} channels; truth {}",
+        log.message_count(),
+        log.channels().len(),
+        if log.has_truth() {
+            "present (simulated run)"
+        } else {
+            "absent (real flight, or no plant/truth recorded)"
+        }
+    ));
+    line(String::new());
+    line(format!(
+        "{:<20} {:>9} {:>9}  {:<9} {:<40} time range",
+        "topic", "messages", "rate Hz", "encoding", "schema"
+    ));
+    for c in log.channels() {
+        let range = match (c.first_log_time_ns, c.last_log_time_ns) {
+            (Some(a), Some(b)) => format!("{:.3} to {:.3} s", a as f64 * 1e-9, b as f64 * 1e-9),
+            _ => "-".into(),
+        };
+        let schema = if c.schema_name.is_empty() {
+            "(none)".to_string()
+        } else {
+            format!("{} ({})", c.schema_name, c.schema_encoding)
+        };
+        line(format!(
+            "{:<20} {:>9} {:>9}  {:<9} {:<40} {range}",
+            c.topic,
+            c.message_count,
+            c.rate_hz().map_or("-".into(), |r| format!("{r:.2}")),
+            c.message_encoding,
+            schema
+        ));
+    }
+    let expected: Vec<&str> = topics::ALL_TOPICS
+        .iter()
+        .copied()
+        .filter(|t| log.channel(t).is_none())
+        .collect();
+    if !expected.is_empty() {
+        line(format!("missing topics: {}", expected.join(", ")));
+    }
+    line(String::new());
+    match log.losses() {
+        Ok(l) => {
+            let t = l.total();
+            line(format!(
+                "recorder    received {}, written {}, lost {}, duplicates {}, reordered {}, rejected {}",
+                t.received, t.written, t.lost, t.duplicates, t.reordered, t.rejected
+            ));
+            for (topic, c) in &l.per_topic {
+                if !c.is_clean() {
+                    line(format!(
+                        "  {topic:<18} lost {}, duplicates {}, reordered {}, rejected {}",
+                        c.lost, c.duplicates, c.reordered, c.rejected
+                    ));
+                }
+            }
+        }
+        Err(e) => {
+            line(format!("recorder    {e}"));
+            let t = log.sequence_report().total();
+            line(format!(
+                "            from the sequence numbers in the file: lost {}, duplicates {}, reordered {}, undecodable {}",
+                t.lost, t.duplicates, t.reordered, t.rejected
+            ));
+        }
+    }
+    for (name, m) in log.metadata() {
+        if name == "updraft" || name == "updraft.losses" {
+            continue;
+        }
+        line(format!("metadata    {name}: {} keys", m.len()));
+    }
+    if full_scenario {
+        if let Some(t) = log.scenario_toml() {
+            line(String::new());
+            line("# recorded scenario".into());
+            line(t.trim_end().to_string());
+        }
+    }
+    s
+}
+
+/// Percentiles of wall-clock figures (nearest rank), ms.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct Timing {
+    pub count: u64,
+    pub p50_ms: Option<f64>,
+    pub p99_ms: Option<f64>,
+    pub max_ms: Option<f64>,
+}
+
+fn timing(mut v: Vec<f64>) -> Timing {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return Timing::default();
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let rank = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+    Timing {
+        count: v.len() as u64,
+        p50_ms: Some(rank(0.5)),
+        p99_ms: Some(rank(0.99)),
+        max_ms: v.last().copied(),
+    }
+}
+
+/// `updraft log summary`: the pipeline's run summary plus what only the log knows.
+pub struct LogSummary {
+    pub summary: updraft_pipeline::RunSummary,
+    pub truth_present: bool,
+    pub complete: bool,
+    /// Wall-clock interval between consecutive plant ticks (publish times).
+    pub tick_interval: Timing,
+    /// Wall time from a tick's plant truth to the estimate of the same tick.
+    pub estimate_latency: Timing,
+    /// The estimator's own update time (from `update_time_us`).
+    pub update_time: Timing,
+    pub notes: Vec<String>,
+}
+
+/// Computes the summary of a log (see [`LogSummary`]).
+pub fn log_summary(log: &FlightLog) -> LogSummary {
+    let mut notes = Vec::new();
+    let scenario = log.scenario().unwrap_or_else(|e| {
+        notes.push(format!(
+            "{e}; the default scenario's windows and thresholds are used"
+        ));
+        Scenario::default()
+    });
+    let truths = log.read_sorted::<PlantTruth>();
+    let estimates = log.read_sorted::<ThermalEstimate>();
+    let energy = log.read_sorted::<EnergyRate>();
+    let nav = log.read_sorted::<NavState>();
+    let mut summary = summarize(&scenario, &truths, &estimates, &energy, &nav);
+    if truths.is_empty() {
+        notes.push(
+            "truth absent (real flight): localization and strength errors, lock time and \
+             the Ėa residual need plant/truth and are n/a"
+                .into(),
+        );
+        // The summary's duration comes from the truth; without it, the log's time span.
+        if let Some((a, b)) = log.time_range_ns() {
+            summary.duration_s = (b - a) as f64 * 1e-9;
+        }
+    }
+    if estimates.is_empty() {
+        notes.push("no thermal/estimate messages: nothing to score".into());
+    }
+    summary.messages.recorded = log.message_count();
+    match log.losses() {
+        Ok(l) => summary.messages.lost = l.total().lost,
+        Err(e) => {
+            let l = log.sequence_report().total();
+            summary.messages.lost = l.lost;
+            notes.push(format!(
+                "{e}; `lost` is recounted from the sequence numbers in the file ({} gaps, \
+                 {} duplicates, {} reordered)",
+                l.lost, l.duplicates, l.reordered
+            ));
+        }
+    }
+    summary.end_reason = Some(if log.is_complete() {
+        "recorder finished the file".into()
+    } else {
+        "file not finished (recorder killed?)".into()
+    });
+    // Timing from publish (wall) times: ticks by plant truth, else nav.
+    let tick_topic = if truths.is_empty() {
+        topics::NAV_STATE
+    } else {
+        topics::PLANT_TRUTH
+    };
+    let mut tick_pub: Vec<(u64, f64)> = log
+        .raw_messages(tick_topic)
+        .map(|m| (m.log_time_ns, m.publish_time_ns as f64 * 1e-6))
+        .collect();
+    tick_pub.sort_by_key(|p| p.0);
+    let intervals: Vec<f64> = tick_pub.windows(2).map(|w| w[1].1 - w[0].1).collect();
+    let plant_ms: BTreeMap<u64, f64> = log
+        .messages::<PlantTruth>()
+        .filter_map(Result::ok)
+        .map(|m| (m.msg.header.tick, m.publish_time_ns as f64 * 1e-6))
+        .collect();
+    let est_ms: BTreeMap<u64, f64> = log
+        .messages::<ThermalEstimate>()
+        .filter_map(Result::ok)
+        .map(|m| (m.msg.header.tick, m.publish_time_ns as f64 * 1e-6))
+        .collect();
+    let latency: Vec<f64> = est_ms
+        .iter()
+        .filter_map(|(tick, e)| plant_ms.get(tick).map(|p| e - p))
+        .collect();
+    let update: Vec<f64> = estimates.iter().map(|e| e.update_time_us * 1e-3).collect();
+    LogSummary {
+        summary,
+        truth_present: !truths.is_empty(),
+        complete: log.is_complete(),
+        tick_interval: timing(intervals),
+        estimate_latency: timing(latency),
+        update_time: timing(update),
+        notes,
+    }
+}
+
+impl LogSummary {
+    /// The JSON of `--json`: the run summary's fields, plus `truth_present`,
+    /// `complete`, `timing` and `notes`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(&self.summary).expect("a summary serialises");
+        if let Some(o) = v.as_object_mut() {
+            o.insert("truth_present".into(), self.truth_present.into());
+            o.insert("complete".into(), self.complete.into());
+            o.insert(
+                "timing".into(),
+                serde_json::json!({
+                    "tick_interval": self.tick_interval,
+                    "estimate_latency": self.estimate_latency,
+                    "update_time": self.update_time,
+                }),
+            );
+            o.insert("notes".into(), self.notes.clone().into());
+        }
+        v
+    }
+
+    pub fn to_text(&self) -> String {
+        let t = |x: &Timing| match (x.p50_ms, x.p99_ms, x.max_ms) {
+            (Some(a), Some(b), Some(c)) => {
+                format!(
+                    "p50 {a:.3} ms, p99 {b:.3} ms, max {c:.3} ms ({} samples)",
+                    x.count
+                )
+            }
+            _ => "n/a".into(),
+        };
+        let mut s = format!("{}\n", self.summary);
+        s.push_str(&format!(
+            "  tick interval        {} (wall clock)\n",
+            t(&self.tick_interval)
+        ));
+        s.push_str(&format!(
+            "  estimate latency     {} (plant tick → estimate)\n",
+            t(&self.estimate_latency)
+        ));
+        s.push_str(&format!(
+            "  filter update time   {}\n",
+            t(&self.update_time)
+        ));
+        for n in &self.notes {
+            s.push_str(&format!("  note: {n}\n"));
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use updraft_flight_recorder::synthetic::synthetic_run;
+
+    #[test]
+    fn summary_of_a_synthetic_log_has_the_required_keys() {
+        let log = FlightLog::from_bytes(&synthetic_run(120.0, 3).to_mcap_bytes()).unwrap();
+        let s = log_summary(&log);
+        let j = s.to_json();
+        for key in [
+            "duration_s",
+            "lock_time_s",
+            "loc_err_m",
+            "strength_err_w",
+            "messages",
+        ] {
+            assert!(j.get(key).is_some(), "{key} missing: {j}");
+        }
+        for key in ["mean", "std", "p95"] {
+            assert!(j["loc_err_m"][key].is_number(), "loc_err_m.{key}: {j}");
+        }
+        assert_eq!(j["messages"]["recorded"], log.message_count());
+        assert_eq!(j["messages"]["lost"], 0);
+        assert!(j["truth_present"].as_bool().unwrap());
+        // The synthetic estimate converges to within a few metres.
+        assert!(j["loc_err_m"]["mean"].as_f64().unwrap() < 15.0, "{j}");
+        // Fake wall clock: 1 ms per 20 ms tick.
+        assert_eq!(s.tick_interval.p50_ms, Some(1.0));
+        assert!(info_text(&log, Path::new("x.mcap"), false).contains("thermal/estimate"));
+    }
+}

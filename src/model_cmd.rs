@@ -1,0 +1,194 @@
+//! `updraft model`: evaluate the physics models on CSV rows, for checking them against
+//! references and for plotting them.
+
+use clap::{Subcommand, ValueEnum};
+use std::io::{BufRead, Write};
+use updraft_models::updraft::{self, RegionSink, ThermalGains, UpdraftModel};
+
+use crate::CliResult;
+
+#[derive(Subcommand)]
+pub enum ModelCommand {
+    /// Allen's updraft model: reads CSV on stdin, writes it with the model's outputs.
+    ///
+    /// Input header columns: `zi_m,wstar_mps,h_m,r_m` (any order), optional
+    /// `n_thermals,area_m2` (area 0 or absent: no environmental sink); other columns
+    /// are passed through. Output: the input columns, then
+    /// `w_mps,r2_m,r1_m,wc_mps,we_mps,shape_row` (input columns of those names are
+    /// replaced). A bad row stops with an error naming its line.
+    Allen {
+        /// Which form of the model to evaluate.
+        #[arg(long, value_enum, default_value_t = ModelArg::AllenReference)]
+        model: ModelArg,
+    },
+}
+
+/// The model variants, as CLI values.
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ModelArg {
+    /// Allen's MATLAB reference function (the default; matches allen2006.csv).
+    AllenReference,
+    /// The equations as printed in the AIAA paper.
+    AllenPrinted,
+    /// Gaussian bell with the reference function's updraft flux.
+    Gaussian,
+}
+
+impl From<ModelArg> for UpdraftModel {
+    fn from(m: ModelArg) -> Self {
+        match m {
+            ModelArg::AllenReference => UpdraftModel::AllenReference,
+            ModelArg::AllenPrinted => UpdraftModel::AllenPrinted,
+            ModelArg::Gaussian => UpdraftModel::Gaussian,
+        }
+    }
+}
+
+const OUTPUT_COLUMNS: [&str; 6] = ["w_mps", "r2_m", "r1_m", "wc_mps", "we_mps", "shape_row"];
+
+pub fn run(cmd: ModelCommand) -> CliResult {
+    match cmd {
+        ModelCommand::Allen { model } => {
+            let stdin = std::io::stdin().lock();
+            let stdout = std::io::stdout().lock();
+            allen_csv(model.into(), stdin, stdout)
+        }
+    }
+}
+
+/// Evaluates `model` on every CSV row of `input`; writes the rows with the outputs.
+pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) -> CliResult {
+    let mut lines = input.lines().enumerate();
+    let header = loop {
+        match lines.next() {
+            Some((_, line)) => {
+                let line = line?;
+                if !line.trim().is_empty() {
+                    break line;
+                }
+            }
+            None => return Err("empty input: expected a CSV header with zi_m,wstar_mps,h_m,r_m".into()),
+        }
+    };
+    let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+    let find = |name: &str| names.iter().position(|n| n == name);
+    let required = |name: &str| {
+        find(name).ok_or_else(|| format!("line 1: the header has no {name} column (need zi_m,wstar_mps,h_m,r_m)"))
+    };
+    let (i_zi, i_ws, i_h, i_r) = (required("zi_m")?, required("wstar_mps")?, required("h_m")?, required("r_m")?);
+    let (i_n, i_a) = (find("n_thermals"), find("area_m2"));
+    let keep: Vec<usize> = (0..names.len()).filter(|&i| !OUTPUT_COLUMNS.contains(&names[i].as_str())).collect();
+
+    let mut head: Vec<&str> = keep.iter().map(|&i| names[i].as_str()).collect();
+    head.extend(OUTPUT_COLUMNS);
+    writeln!(out, "{}", head.join(","))?;
+
+    for (idx, line) in lines {
+        let line_no = idx + 1;
+        let line = line?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if cells.len() != names.len() {
+            return Err(format!("line {line_no}: {} fields, the header has {}", cells.len(), names.len()).into());
+        }
+        let num = |i: usize| -> Result<f64, String> {
+            let v: f64 = cells[i]
+                .parse()
+                .map_err(|_| format!("line {line_no}: {} = {:?} is not a number", names[i], cells[i]))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(format!("line {line_no}: {} = {v} is not finite", names[i]))
+            }
+        };
+        let (zi, ws, h, r) = (num(i_zi)?, num(i_ws)?, num(i_h)?, num(i_r)?);
+        if zi <= 0.0 {
+            return Err(format!("line {line_no}: zi_m must be > 0, got {zi}").into());
+        }
+        if ws < 0.0 {
+            return Err(format!("line {line_no}: wstar_mps must be >= 0, got {ws}").into());
+        }
+        if r < 0.0 {
+            return Err(format!("line {line_no}: r_m is a distance and must be >= 0, got {r}").into());
+        }
+        let area = i_a.map(num).transpose()?.unwrap_or(0.0);
+        let sink = if area > 0.0 {
+            let n = match i_n {
+                Some(i) => num(i)?,
+                None => return Err(format!("line {line_no}: area_m2 > 0 needs an n_thermals column").into()),
+            };
+            let sink = RegionSink::new(n, area).map_err(|e| format!("line {line_no}: {e}"))?;
+            updraft::check_sink(zi, h, sink).map_err(|e| format!("line {line_no}: {e}"))?;
+            Some(sink)
+        } else if area < 0.0 {
+            return Err(format!("line {line_no}: area_m2 must be >= 0 (0: no sink), got {area}").into());
+        } else {
+            None
+        };
+        let s = updraft::evaluate(model, r, h, zi, ws, ThermalGains::default(), sink);
+        let mut row: Vec<String> = keep.iter().map(|&i| cells[i].to_string()).collect();
+        row.extend([
+            format!("{:.9}", s.w_mps),
+            format!("{:.9}", s.r2_m),
+            format!("{:.9}", s.r1_m),
+            format!("{:.9}", s.wc_mps),
+            format!("{:.9}", s.we_mps),
+            s.shape_row.to_string(),
+        ]);
+        writeln!(out, "{}", row.join(","))?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run_csv(text: &str) -> Result<String, String> {
+        let mut out = Vec::new();
+        allen_csv(UpdraftModel::AllenReference, text.as_bytes(), &mut out).map_err(|e| e.to_string())?;
+        Ok(String::from_utf8(out).unwrap())
+    }
+
+    #[test]
+    fn reproduces_the_reference_csv() {
+        let reference = include_str!("../models/tests/data/allen2006.csv");
+        let out = run_csv(reference).unwrap();
+        let ref_lines: Vec<&str> = reference.lines().collect();
+        let out_lines: Vec<&str> = out.lines().collect();
+        assert_eq!(ref_lines[0], out_lines[0], "same header layout");
+        assert_eq!(ref_lines.len(), out_lines.len());
+        for (a, b) in ref_lines[1..].iter().zip(&out_lines[1..]) {
+            let a: Vec<f64> = a.split(',').map(|v| v.parse().unwrap()).collect();
+            let b: Vec<f64> = b.split(',').map(|v| v.parse().unwrap()).collect();
+            for c in 6..11 {
+                assert!((a[c] - b[c]).abs() <= 1e-6, "{a:?} vs {b:?} column {c}");
+            }
+            assert_eq!(a[11], b[11]);
+        }
+    }
+
+    #[test]
+    fn bad_rows_name_their_line() {
+        let e = run_csv("zi_m,wstar_mps,h_m,r_m\n1401,2.56,300,0\n1401,x,300,5\n").unwrap_err();
+        assert!(e.contains("line 3") && e.contains("wstar_mps"), "{e}");
+        let e = run_csv("zi_m,wstar_mps,h_m,r_m\n1401,2.56,300\n").unwrap_err();
+        assert!(e.contains("line 2"), "{e}");
+        let e = run_csv("zi_m,wstar_mps,h_m\n").unwrap_err();
+        assert!(e.contains("r_m"), "{e}");
+        let e = run_csv("zi_m,wstar_mps,h_m,r_m\n-5,2.56,300,0\n").unwrap_err();
+        assert!(e.contains("zi_m must be > 0"), "{e}");
+        let e = run_csv("zi_m,wstar_mps,h_m,r_m,n_thermals,area_m2\n1401,2.56,300,0,1000,10000\n").unwrap_err();
+        assert!(e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn minimal_columns_work_without_sink() {
+        let out = run_csv("r_m,h_m,zi_m,wstar_mps\n0,300,1401,2.56\n").unwrap();
+        let row: Vec<&str> = out.lines().nth(1).unwrap().split(',').collect();
+        assert!((row[4].parse::<f64>().unwrap() - 2.740963).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,140 @@
+//! The thermal-rapf process: at tick `k`, if an `EnergyRate` was published, that rate
+//! and the `NavState` of tick `k` in; a `ThermalEstimate` out when an update is due
+//! (the `updraft_thermal_rapf` core, unchanged). Also publishes the decimated particle
+//! cloud on the slice topic, after an update, at most at `cloud_hz`.
+
+use updraft_interfaces::{EnergyRate, NavState, Particle, ParticleCloudHeader, ThermalEstimate};
+use updraft_interfaces::{streams, topics};
+use updraft_runtime::{CloudOut, ComponentId, In, Out, RuntimeError, qos};
+use updraft_thermal_rapf::ThermalFilter;
+
+use super::{Ending, ProcessConfig, Shell, Stage, TickIn, take};
+
+struct Filter {
+    core: ThermalFilter,
+    nav_in: In<NavState>,
+    rate_in: In<EnergyRate>,
+    estimate_out: Out<ThermalEstimate>,
+    cloud_out: Option<CloudOut>,
+    /// Sim time between clouds, ns.
+    cloud_period_ns: u64,
+    next_cloud_ns: u64,
+    cloud_particles: usize,
+    cloud_seq: u64,
+    cloud: Vec<Particle>,
+}
+
+impl Stage for Filter {
+    const ID: ComponentId = ComponentId::ThermalRapf;
+
+    fn drain(&mut self) -> Result<(), RuntimeError> {
+        self.nav_in.drain()?;
+        self.rate_in.drain()?;
+        Ok(())
+    }
+
+    fn handle(&mut self, t: &TickIn, published: &mut [u32; 8]) -> Result<(), RuntimeError> {
+        let up = Self::ID.upstream();
+        let nav = take(
+            &mut self.nav_in,
+            t.count(up, ComponentId::SensorBridge, topics::NAV_STATE),
+            t.tick,
+        )?;
+        let rate = take(
+            &mut self.rate_in,
+            t.count(up, ComponentId::EnergyEstimator, topics::ENERGY_RATE),
+            t.tick,
+        )?;
+        let (Some(rate), Some(nav)) = (rate, nav) else {
+            return Ok(());
+        };
+        let Some(estimate) = self.core.handle(&rate, &nav) else {
+            return Ok(());
+        };
+        self.estimate_out.send(&estimate, published)?;
+        if let Some(cloud_out) = &self.cloud_out
+            && t.sim_time_ns >= self.next_cloud_ns
+        {
+            self.core.cloud(self.cloud_particles, &mut self.cloud);
+            let header = ParticleCloudHeader {
+                header: updraft_interfaces::Header {
+                    sim_time_ns: t.sim_time_ns,
+                    tick: t.tick,
+                    seq: self.cloud_seq,
+                },
+                total_particles: self.core.particle_count() as u32,
+                count: self.cloud.len() as u32,
+            };
+            cloud_out.send(&header, &self.cloud, published)?;
+            self.cloud_seq += 1;
+            self.next_cloud_ns = t.sim_time_ns.saturating_add(self.cloud_period_ns);
+        }
+        Ok(())
+    }
+
+    fn rejected_inputs(&self) -> u64 {
+        self.core.rejected_measurements()
+    }
+}
+
+/// The period of the cloud in sim ns, or an error if the rate would overrun its
+/// subscriber buffers (at most one cloud per `qos::CLOUD_MIN_INTERVAL_TICKS` ticks).
+pub fn cloud_period_ns(cloud_hz: f64, plant_hz: f64) -> Result<Option<u64>, RuntimeError> {
+    if cloud_hz == 0.0 {
+        return Ok(None);
+    }
+    let max_hz = plant_hz / qos::CLOUD_MIN_INTERVAL_TICKS as f64;
+    if !cloud_hz.is_finite() || cloud_hz < 0.0 || cloud_hz > max_hz {
+        return Err(RuntimeError::Config(format!(
+            "--cloud-hz must be in [0, {max_hz}] (plant rate / {}), got {cloud_hz}",
+            qos::CLOUD_MIN_INTERVAL_TICKS
+        )));
+    }
+    Ok(Some((1e9 / cloud_hz).round() as u64))
+}
+
+pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
+    let s = &cfg.scenario;
+    let period = cloud_period_ns(cfg.cloud_hz, s.clock.plant_hz)?;
+    if cfg.cloud_particles == 0 || cfg.cloud_particles > qos::CLOUD_MAX_PARTICLES {
+        return Err(RuntimeError::Config(format!(
+            "--cloud-particles must be in [1, {}], got {}",
+            qos::CLOUD_MAX_PARTICLES,
+            cfg.cloud_particles
+        )));
+    }
+    let shell = Shell::open(ComponentId::ThermalRapf, cfg)?;
+    let mut stage = Filter {
+        core: ThermalFilter::new(
+            &s.filter,
+            s.aircraft.mass_kg,
+            streams::derive_seed(s.seed, streams::FILTER),
+        ),
+        nav_in: shell.bus.subscriber(topics::NAV_STATE)?,
+        rate_in: shell.bus.subscriber(topics::ENERGY_RATE)?,
+        estimate_out: shell.bus.publisher(topics::THERMAL_ESTIMATE)?,
+        cloud_out: match period {
+            Some(_) => Some(shell.bus.cloud_publisher()?),
+            None => None,
+        },
+        cloud_period_ns: period.unwrap_or(u64::MAX),
+        next_cloud_ns: 0,
+        cloud_particles: cfg.cloud_particles,
+        cloud_seq: 0,
+        cloud: Vec::with_capacity(cfg.cloud_particles),
+    };
+    super::run_stage(shell, &mut stage)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cloud_rate_is_bounded_by_the_buffers() {
+        assert_eq!(cloud_period_ns(1.0, 50.0).unwrap(), Some(1_000_000_000));
+        assert_eq!(cloud_period_ns(0.0, 50.0).unwrap(), None);
+        assert!(cloud_period_ns(50.0, 50.0).is_err());
+        assert!(cloud_period_ns(f64::NAN, 50.0).is_err());
+    }
+}

@@ -1,0 +1,364 @@
+//! The sim-plant process and the bench's clock.
+//!
+//! - Lockstep: tick `k` starts once the [`Barrier`] allows it (every component has
+//!   handled `k − d`, the recorder `k − d − window`); the command applied at `k` is the
+//!   one guidance produced at `k − d`, exactly as in the in-process pipeline. Up to
+//!   `d` ticks run per wake-up.
+//! - Realtime: tick `k` starts at `t0 + k·dt` on the wall clock (a WaitSet timeout,
+//!   not a sleep); the command of `k − d` is used if it has arrived, else the plant
+//!   keeps its last command and counts a missing input; a command that arrives after
+//!   its tick is discarded and counted late, never used.
+//!
+//! At the end (duration reached, ground contact or region left: the plant core says
+//! which), the plant waits until everyone has handled the last tick, then publishes
+//! its final ack (flag `FINAL`, with the end reason) and wakes everyone to exit.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use updraft_interfaces::{
+    GuidanceCommand, Health, PlantTruth, TickAck, ack_flags, streams, topics,
+};
+use updraft_runtime::health::{Counters, HealthReporter, state};
+use updraft_runtime::lockstep::RECORDER_WAKE_EVERY_TICKS;
+use updraft_runtime::{
+    AckIn, Barrier, ClockMode, ComponentId, EventLoop, Exit, Flow, In, Out, RuntimeError, Waker,
+    Wakeup, topic_index, wake_id,
+};
+use updraft_sim_plant::{EndReason, Plant};
+
+use super::{Ending, ProcessConfig};
+
+/// Realtime: a tick is on time if it started less than this late.
+pub const ON_TIME_TOLERANCE: Duration = Duration::from_millis(1);
+
+/// Realtime: how long the plant waits after its last tick for the others to finish.
+pub const REALTIME_DRAIN_TIMEOUT: Duration = Duration::from_secs(5);
+
+struct PlantShell {
+    clock: ClockMode,
+    core: Plant,
+    latency_ticks: u64,
+    last_tick: u64,
+    plant_hz: f64,
+    truth_out: Out<PlantTruth>,
+    health_out: Out<Health>,
+    health: HealthReporter,
+    counters: Counters,
+    command_in: In<GuidanceCommand>,
+    acks: Vec<AckIn>,
+    barrier: Barrier,
+    /// Commands received, with the tick that produced them, oldest first.
+    pending: VecDeque<GuidanceCommand>,
+    ack_out: updraft_runtime::AckOut,
+    /// Downstream wakers (sensor-bridge, guidance).
+    downstream: Vec<Waker>,
+    recorder: Waker,
+    /// Every other component, for the final ack.
+    everyone: Vec<Waker>,
+    next: u64,
+    /// Set once the last tick has been published.
+    end: Option<u32>,
+    started: bool,
+    t0: Option<Instant>,
+    end_wall: Option<Instant>,
+    last_sim_ns: u64,
+    recorder_poked_for: Option<u64>,
+}
+
+impl PlantShell {
+    fn all_connected(&self) -> Vec<ComponentId> {
+        self.acks
+            .iter()
+            .filter(|a| !a.is_connected())
+            .map(|a| a.of())
+            .collect()
+    }
+
+    fn drain(&mut self) -> Result<(), RuntimeError> {
+        let cmd_index = topic_index(topics::GUIDANCE_COMMAND);
+        let mut received: Vec<(ComponentId, TickAck)> = Vec::new();
+        for a in &mut self.acks {
+            let of = a.of();
+            a.drain(|ack| received.push((of, ack)))?;
+        }
+        // Data after acks: whatever an ack announces was published before it.
+        self.command_in.drain()?;
+        for (of, ack) in received {
+            self.barrier.acknowledge(of, ack.header.tick);
+            if of == ComponentId::SoaringGuidance {
+                let n = ack.published[cmd_index];
+                for _ in 0..n {
+                    let Some(c) = self.command_in.queue().pop_front() else {
+                        return Err(RuntimeError::Protocol(format!(
+                            "guidance announced a command for tick {} that never arrived",
+                            ack.header.tick
+                        )));
+                    };
+                    self.pending.push_back(c);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The command that acts at tick `k` (produced at `k − d`).
+    fn command_for(&mut self, k: u64) -> Result<Option<GuidanceCommand>, RuntimeError> {
+        if k < self.latency_ticks {
+            return Ok(None);
+        }
+        let want = k - self.latency_ticks;
+        match self.clock {
+            ClockMode::Lockstep => match self.pending.pop_front() {
+                Some(c) if c.header.tick == want => Ok(Some(c)),
+                other => Err(RuntimeError::Protocol(format!(
+                    "tick {k} needs the command of tick {want}, found {:?}",
+                    other.map(|c| c.header.tick)
+                ))),
+            },
+            ClockMode::Realtime => {
+                // Anything older arrived after its tick: counted, never used.
+                while self.pending.front().is_some_and(|c| c.header.tick < want) {
+                    self.pending.pop_front();
+                    self.counters.late_inputs += 1;
+                }
+                match self.pending.front() {
+                    Some(c) if c.header.tick == want => Ok(self.pending.pop_front()),
+                    _ => {
+                        self.counters.missing_inputs += 1;
+                        Ok(None)
+                    }
+                }
+            }
+        }
+    }
+
+    /// Runs tick `self.next`.
+    fn tick(&mut self, lateness_ns: u64, on_time: bool) -> Result<(), RuntimeError> {
+        let k = self.next;
+        let command = self.command_for(k)?;
+        let truth = match self.core.step(command.as_ref()) {
+            Ok(t) => t,
+            Err(r) => {
+                // Only possible if the previous tick did not notice the end.
+                self.end = Some(end_code(Some(r)));
+                return Ok(());
+            }
+        };
+        let mut published = [0u32; 8];
+        self.truth_out.send(&truth, &mut published)?;
+        self.counters.ticks_handled += 1;
+        self.counters.rejected_inputs = self.core.rejected_commands();
+        if self.health.due(k) {
+            let h = self
+                .health
+                .report(k, truth.header.sim_time_ns, state::RUNNING, &self.counters);
+            self.health_out.send(&h, &mut published)?;
+        }
+        self.ack_out.send_with(
+            k,
+            truth.header.sim_time_ns,
+            published,
+            0,
+            lateness_ns,
+            u32::from(on_time),
+        )?;
+        self.last_sim_ns = truth.header.sim_time_ns;
+        self.next += 1;
+        if let Some(r) = self.core.ended() {
+            self.end = Some(end_code(Some(r)));
+        } else if k >= self.last_tick {
+            self.end = Some(ack_flags::END_DURATION_REACHED);
+        }
+        if self.next.is_multiple_of(RECORDER_WAKE_EVERY_TICKS) {
+            self.recorder.notify(wake_id::DATA)?;
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, reason: u32) -> Result<(), RuntimeError> {
+        self.ack_out.send_ack(TickAck {
+            header: updraft_interfaces::Header {
+                sim_time_ns: self.last_sim_ns,
+                tick: self.next,
+                seq: 0,
+            },
+            flags: ack_flags::FINAL,
+            end_reason: reason,
+            ..Default::default()
+        })?;
+        for w in &self.everyone {
+            w.notify(wake_id::DATA)?;
+        }
+        Ok(())
+    }
+
+    fn notify_downstream(&self) -> Result<(), RuntimeError> {
+        for w in &self.downstream {
+            w.notify(wake_id::DATA)?;
+        }
+        Ok(())
+    }
+
+    /// Wakes the recorder when it alone holds the plant back (once per tick).
+    fn poke_recorder_if_blocking(&mut self, blockers: &[ComponentId]) -> Result<(), RuntimeError> {
+        if blockers == [ComponentId::FlightRecorder] && self.recorder_poked_for != Some(self.next)
+        {
+            self.recorder.notify(wake_id::DATA)?;
+            self.recorder_poked_for = Some(self.next);
+        }
+        Ok(())
+    }
+
+    fn step_lockstep(&mut self) -> Result<Flow, RuntimeError> {
+        let before = self.next;
+        while self.end.is_none() && self.barrier.may_start(self.next) {
+            self.tick(0, true)?;
+        }
+        if self.next > before {
+            self.notify_downstream()?;
+        }
+        if let Some(reason) = self.end {
+            if self.barrier.all_handled(self.next) {
+                self.finish(reason)?;
+                return Ok(Flow::Done);
+            }
+            let blockers: Vec<ComponentId> = ComponentId::ALL
+                .into_iter()
+                .filter(|c| {
+                    *c != ComponentId::SimPlant && self.barrier.handled(*c) < self.next
+                })
+                .collect();
+            self.poke_recorder_if_blocking(&blockers)?;
+        } else {
+            let blockers = self.barrier.blockers(self.next);
+            self.poke_recorder_if_blocking(&blockers)?;
+        }
+        Ok(Flow::Wait)
+    }
+
+    fn step_realtime(&mut self) -> Result<Flow, RuntimeError> {
+        let dt = Duration::from_secs_f64(1.0 / self.plant_hz);
+        let t0 = *self.t0.get_or_insert_with(Instant::now);
+        if let Some(reason) = self.end {
+            let end_wall = *self.end_wall.get_or_insert_with(Instant::now);
+            if self.barrier.all_handled(self.next) || end_wall.elapsed() >= REALTIME_DRAIN_TIMEOUT
+            {
+                self.finish(reason)?;
+                return Ok(Flow::Done);
+            }
+            self.poke_recorder_if_blocking(&[ComponentId::FlightRecorder])?;
+            return Ok(Flow::WaitUntil(end_wall + REALTIME_DRAIN_TIMEOUT));
+        }
+        let due = t0 + dt.mul_f64(self.next as f64);
+        let now = Instant::now();
+        if now >= due {
+            let lateness = now - due;
+            let inputs_in = self.next < self.latency_ticks || {
+                let k = self.next;
+                ComponentId::ALL
+                    .into_iter()
+                    .filter(|c| !matches!(c, ComponentId::SimPlant | ComponentId::FlightRecorder))
+                    .all(|c| self.barrier.handled(c) >= self.barrier.required(c, k))
+            };
+            let on_time = inputs_in && lateness < ON_TIME_TOLERANCE;
+            self.tick(lateness.as_nanos() as u64, on_time)?;
+            self.notify_downstream()?;
+            if self.end.is_some() {
+                return self.step_realtime();
+            }
+        }
+        Ok(Flow::WaitUntil(t0 + dt.mul_f64(self.next as f64)))
+    }
+
+    fn step(&mut self, wakeup: Wakeup) -> Result<Flow, RuntimeError> {
+        self.drain()?;
+        if !self.started {
+            let missing = self.all_connected();
+            if !missing.is_empty() {
+                if wakeup == Wakeup::Start {
+                    let names: Vec<&str> = missing.iter().map(|c| c.name()).collect();
+                    eprintln!("sim-plant: waiting for {}", names.join(", "));
+                }
+                return Ok(Flow::Wait);
+            }
+            self.started = true;
+        }
+        match self.clock {
+            ClockMode::Lockstep => self.step_lockstep(),
+            ClockMode::Realtime => self.step_realtime(),
+        }
+    }
+}
+
+fn end_code(r: Option<EndReason>) -> u32 {
+    match r {
+        None => ack_flags::END_DURATION_REACHED,
+        Some(EndReason::GroundContact) => ack_flags::END_GROUND_CONTACT,
+        Some(EndReason::LeftRegion) => ack_flags::END_LEFT_REGION,
+    }
+}
+
+pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
+    let me = ComponentId::SimPlant;
+    let s = &cfg.scenario;
+    let core = Plant::new(s, streams::derive_seed(s.seed, streams::PLANT))
+        .map_err(|e| RuntimeError::Config(format!("cannot build the plant: {e}")))?;
+    let (bus, cleaned) = updraft_runtime::Bus::open(&cfg.bus, me.name())?;
+    if cleaned > 0 {
+        eprintln!("sim-plant: removed {cleaned} dead node(s) of an earlier run");
+    }
+    let others: Vec<ComponentId> = ComponentId::ALL
+        .into_iter()
+        .filter(|c| *c != me)
+        .collect();
+    let mut shell = PlantShell {
+        clock: cfg.clock,
+        core,
+        latency_ticks: u64::from(s.clock.command_latency_ticks.max(1)),
+        last_tick: s.total_ticks(),
+        plant_hz: s.clock.plant_hz,
+        truth_out: bus.publisher(topics::PLANT_TRUTH)?,
+        health_out: bus.publisher(topics::HEALTH)?,
+        health: HealthReporter::new(me, s),
+        counters: Counters::default(),
+        command_in: bus.subscriber(topics::GUIDANCE_COMMAND)?,
+        acks: others
+            .iter()
+            .map(|c| bus.ack_subscriber(*c))
+            .collect::<Result<Vec<_>, _>>()?,
+        barrier: Barrier::new(s.clock.command_latency_ticks),
+        pending: VecDeque::new(),
+        downstream: me
+            .downstream()
+            .iter()
+            .map(|c| bus.waker(c.name()))
+            .collect::<Result<Vec<_>, _>>()?,
+        recorder: bus.waker(ComponentId::FlightRecorder.name())?,
+        everyone: others
+            .iter()
+            .map(|c| bus.waker(c.name()))
+            .collect::<Result<Vec<_>, _>>()?,
+        ack_out: bus.ack_publisher(me)?,
+        next: 0,
+        end: None,
+        started: false,
+        t0: None,
+        end_wall: None,
+        last_sim_ns: 0,
+        recorder_poked_for: None,
+    };
+    let wake = bus.wake_listener(me.name())?;
+    bus.waker("run")?.notify(wake_id::READY)?;
+    let event_loop = EventLoop::new(wake);
+    let exit = event_loop.run(|w| shell.step(w))?;
+    match exit {
+        Exit::Done => Ok(Ending::Completed),
+        other => {
+            // Tell everyone the run is over (stopped), so nobody waits for a tick that
+            // will never come.
+            let _ = shell.finish(ack_flags::END_STOPPED);
+            Ok(Ending::Stopped(other))
+        }
+    }
+}

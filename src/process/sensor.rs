@@ -1,0 +1,57 @@
+//! The sensor-bridge process: `PlantTruth[k]` in, `NavState` and `AirData` of tick `k`
+//! out (the `updraft_sensor_bridge` core, unchanged).
+
+use updraft_interfaces::{AirData, NavState, PlantTruth, streams, topics};
+use updraft_runtime::{ComponentId, In, Out, RuntimeError};
+use updraft_sensor_bridge::SensorBridge;
+
+use super::{Ending, ProcessConfig, Shell, Stage, TickIn, take};
+
+struct Sensor {
+    core: SensorBridge,
+    truth_in: In<PlantTruth>,
+    nav_out: Out<NavState>,
+    air_out: Out<AirData>,
+}
+
+impl Stage for Sensor {
+    const ID: ComponentId = ComponentId::SensorBridge;
+
+    fn drain(&mut self) -> Result<(), RuntimeError> {
+        self.truth_in.drain().map(|_| ())
+    }
+
+    fn handle(&mut self, t: &TickIn, published: &mut [u32; 8]) -> Result<(), RuntimeError> {
+        let n = t.count(Self::ID.upstream(), ComponentId::SimPlant, topics::PLANT_TRUTH);
+        let Some(truth) = take(&mut self.truth_in, n, t.tick)? else {
+            return Err(RuntimeError::Protocol(format!(
+                "the plant published no truth for tick {}",
+                t.tick
+            )));
+        };
+        let out = self.core.step(&truth);
+        if let Some(nav) = &out.nav {
+            self.nav_out.send(nav, published)?;
+        }
+        if let Some(air) = &out.air {
+            self.air_out.send(air, published)?;
+        }
+        Ok(())
+    }
+
+    fn rejected_inputs(&self) -> u64 {
+        self.core.rejected_inputs()
+    }
+}
+
+pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
+    let shell = Shell::open(ComponentId::SensorBridge, cfg)?;
+    let s = &cfg.scenario;
+    let mut stage = Sensor {
+        core: SensorBridge::new(s, streams::derive_seed(s.seed, streams::SENSORS)),
+        truth_in: shell.bus.subscriber(topics::PLANT_TRUTH)?,
+        nav_out: shell.bus.publisher(topics::NAV_STATE)?,
+        air_out: shell.bus.publisher(topics::AIR_DATA)?,
+    };
+    super::run_stage(shell, &mut stage)
+}

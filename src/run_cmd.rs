@@ -1,0 +1,516 @@
+//! `updraft run`: the multi-process bench. Spawns every component as its own process
+//! (`updraft component <name>`, this same executable) on one iceoryx2 bus, waits until
+//! all are connected, shows progress, and at the end prints the run summary (the
+//! pipeline's `RunSummary`, computed from the recorded MCAP file) and the bench's own
+//! figures (real-time factor; in realtime, tick jitter, on-time ticks and
+//! plant-to-estimate latency).
+//!
+//! Exit status: 0 when the run completed, every component exited cleanly and no
+//! message was lost; 1 when a component failed (named, with its exit status), did not
+//! connect, or messages were lost; 130 when interrupted (SIGINT/SIGTERM). Children are
+//! always reaped; when one crashes the others are asked to stop, and the recorder
+//! still finishes the MCAP file.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use updraft_flight_recorder::FlightLog;
+use updraft_interfaces::{
+    AirData, EnergyRate, GuidanceCommand, NavState, PlantTruth, Scenario, ThermalEstimate,
+    ack_flags, topics,
+};
+use updraft_pipeline::{RunEnd, RunRecord, RunSummary};
+use updraft_runtime::progress::Progress;
+use updraft_runtime::stats::percentile;
+use updraft_runtime::{
+    AckIn, Bus, ClockMode, ComponentId, EventLoop, Exit, Flow, In, Waker, topic_index, wake_id,
+};
+
+/// How long the processes may take to connect.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long stopping processes get before they are killed.
+pub const STOP_TIMEOUT: Duration = Duration::from_secs(5);
+/// How often the launcher looks at its children and redraws the progress bar.
+pub const POLL_PERIOD: Duration = Duration::from_millis(100);
+
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Scenario file (TOML); the embedded default if omitted.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Override the scenario's duration, s of sim time.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// lockstep (deterministic, as fast as the machine allows) or realtime (the plant
+    /// paces ticks to the wall clock).
+    #[arg(long, default_value = "lockstep")]
+    pub clock: ClockMode,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The MCAP flight log to write.
+    #[arg(long, default_value = "updraft.mcap")]
+    pub out: PathBuf,
+    /// Bus name (services `updraft/<bus>/...`): give concurrent runs different ones.
+    #[arg(long, default_value = updraft_interfaces::DEFAULT_BUS)]
+    pub bus: String,
+    /// Particle-cloud rate of thermal-rapf, Hz of sim time (0: none).
+    #[arg(long, default_value_t = 1.0)]
+    pub cloud_hz: f64,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The children, killed and reaped on drop whatever happens.
+struct Children {
+    procs: Vec<(ComponentId, Child, Option<ExitStatus>)>,
+}
+
+impl Children {
+    fn alive(&self) -> usize {
+        self.procs.iter().filter(|p| p.2.is_none()).count()
+    }
+
+    /// Reaps whoever exited; returns the newly exited.
+    fn poll(&mut self) -> Vec<(ComponentId, ExitStatus)> {
+        let mut out = Vec::new();
+        for (id, child, status) in &mut self.procs {
+            if status.is_none()
+                && let Ok(Some(s)) = child.try_wait()
+            {
+                *status = Some(s);
+                out.push((*id, s));
+            }
+        }
+        out
+    }
+
+    fn kill_all(&mut self) {
+        for (_, child, status) in &mut self.procs {
+            if status.is_none() {
+                let _ = child.kill();
+                *status = child.wait().ok();
+            }
+        }
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        self.kill_all();
+    }
+}
+
+/// Figures the launcher collects from the acks.
+#[derive(Default)]
+struct Figures {
+    last_tick: Option<u64>,
+    last_sim_s: f64,
+    end_reason: Option<u32>,
+    lateness_ns: Vec<f64>,
+    on_time: u64,
+    ticks_seen: u64,
+    /// Plant ack wall time per tick (realtime), for the latency.
+    plant_wall_ns: Vec<u64>,
+    latency_ns: Vec<f64>,
+    truth: Option<PlantTruth>,
+    estimate: Option<ThermalEstimate>,
+}
+
+impl Figures {
+    fn loc_err_m(&self) -> Option<f64> {
+        let (t, e) = (self.truth.as_ref()?, self.estimate.as_ref()?);
+        let n = (t.thermal_count as usize).min(t.thermals.len());
+        t.thermals[..n]
+            .iter()
+            .map(|th| (th.x_m - e.state_mean[0]).hypot(th.y_m - e.state_mean[1]))
+            .min_by(|a, b| a.total_cmp(b))
+    }
+}
+
+struct Observer {
+    acks: Vec<AckIn>,
+    truth: In<PlantTruth>,
+    estimate: In<ThermalEstimate>,
+    wakers: Vec<Waker>,
+}
+
+impl Observer {
+    fn connected(&self) -> Vec<ComponentId> {
+        self.acks
+            .iter()
+            .filter(|a| !a.is_connected())
+            .map(|a| a.of())
+            .collect()
+    }
+
+    fn drain(&mut self, f: &mut Figures, realtime: bool) {
+        let est_index = topic_index(topics::THERMAL_ESTIMATE);
+        for a in &mut self.acks {
+            let of = a.of();
+            let _ = a.drain(|ack| match of {
+                ComponentId::SimPlant => {
+                    if ack.flags & ack_flags::FINAL != 0 {
+                        f.end_reason = Some(ack.end_reason);
+                        return;
+                    }
+                    f.last_tick = Some(ack.header.tick);
+                    f.last_sim_s = ack.header.sim_time_s();
+                    if realtime {
+                        f.ticks_seen += 1;
+                        f.on_time += u64::from(ack.on_time);
+                        f.lateness_ns.push(ack.start_lateness_ns as f64);
+                        let k = ack.header.tick as usize;
+                        if f.plant_wall_ns.len() <= k {
+                            f.plant_wall_ns.resize(k + 1, 0);
+                        }
+                        f.plant_wall_ns[k] = ack.wall_time_ns;
+                    }
+                }
+                ComponentId::ThermalRapf if realtime && ack.published[est_index] > 0 => {
+                    let k = ack.header.tick as usize;
+                    if let Some(&p) = f.plant_wall_ns.get(k)
+                        && p > 0
+                    {
+                        f.latency_ns.push(ack.wall_time_ns.saturating_sub(p) as f64);
+                    }
+                }
+                _ => {}
+            });
+        }
+        if self.truth.drain().is_ok()
+            && let Some(t) = self.truth.latest()
+        {
+            f.truth = Some(t);
+        }
+        if self.estimate.drain().is_ok()
+            && let Some(e) = self.estimate.latest()
+        {
+            f.estimate = Some(e);
+        }
+    }
+
+    fn shutdown_all(&self) {
+        for w in &self.wakers {
+            let _ = w.notify(wake_id::SHUTDOWN);
+        }
+    }
+}
+
+/// The scenario of the run: file or default, then the overrides.
+pub fn resolve_scenario(args: &RunArgs) -> Result<Scenario, Box<dyn std::error::Error>> {
+    let mut s = crate::scenario_cmd::load_or_default(args.scenario.as_ref())?;
+    if let Some(seed) = args.seed {
+        s.seed = seed;
+    }
+    if let Some(d) = args.duration {
+        s.duration_s = d;
+        if d.is_finite() && d > 0.0 && s.steady_state_start_s >= d {
+            // The default steady state starts at 120 s; keep the same fraction of a
+            // shorter run rather than refuse it.
+            let start = s.steady_state_start_s * d / 600.0_f64.max(d);
+            eprintln!(
+                "note: steady_state_start_s ({} s) is not before --duration {d} s; using {start} s",
+                s.steady_state_start_s
+            );
+            s.steady_state_start_s = start;
+        }
+    }
+    s.validate()?;
+    Ok(s)
+}
+
+fn spawn(
+    id: ComponentId,
+    args: &RunArgs,
+    scenario_file: &std::path::Path,
+) -> Result<Child, Box<dyn std::error::Error>> {
+    let exe = std::env::current_exe()?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("component")
+        .arg(id.name())
+        .arg("--bus")
+        .arg(&args.bus)
+        .arg("--scenario")
+        .arg(scenario_file)
+        .arg("--clock")
+        .arg(args.clock.name())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null());
+    match id {
+        ComponentId::FlightRecorder => {
+            cmd.arg("--out").arg(&args.out);
+        }
+        ComponentId::ThermalRapf => {
+            cmd.arg("--cloud-hz").arg(args.cloud_hz.to_string());
+        }
+        _ => {}
+    }
+    Ok(cmd
+        .spawn()
+        .map_err(|e| format!("cannot start {id}: {e}"))?)
+}
+
+fn describe(status: &ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit status {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => status.to_string(),
+    }
+}
+
+/// Runs the bench; see the module docs for the exit status.
+pub fn run(args: RunArgs) -> ExitCode {
+    match run_inner(&args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_inner(args: &RunArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    let scenario = resolve_scenario(args)?;
+    if args.cloud_hz != 0.0 {
+        crate::process::filter::cloud_period_ns(args.cloud_hz, scenario.clock.plant_hz)?;
+    }
+    let (bus, cleaned) = Bus::open(&args.bus, "run")?;
+    if cleaned > 0 {
+        eprintln!("removed {cleaned} dead node(s) of an earlier run");
+    }
+    let mut obs = Observer {
+        acks: ComponentId::ALL
+            .iter()
+            .map(|c| bus.ack_subscriber(*c))
+            .collect::<Result<Vec<_>, _>>()?,
+        truth: bus.subscriber(topics::PLANT_TRUTH)?,
+        estimate: bus.subscriber(topics::THERMAL_ESTIMATE)?,
+        wakers: ComponentId::ALL
+            .iter()
+            .map(|c| bus.waker(c.name()))
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    let busy: Vec<ComponentId> = obs
+        .acks
+        .iter()
+        .filter(|a| a.is_connected())
+        .map(|a| a.of())
+        .collect();
+    if !busy.is_empty() {
+        return Err(format!(
+            "bus {:?} is in use by another run ({} connected); pass --bus NAME",
+            args.bus,
+            busy.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
+        )
+        .into());
+    }
+    let scenario_file =
+        std::env::temp_dir().join(format!("updraft-{}-{}.toml", args.bus, std::process::id()));
+    std::fs::write(&scenario_file, scenario.to_toml())?;
+    let result = supervise(args, &scenario, &scenario_file, &bus, &mut obs);
+    let _ = std::fs::remove_file(&scenario_file);
+    result
+}
+
+fn supervise(
+    args: &RunArgs,
+    scenario: &Scenario,
+    scenario_file: &std::path::Path,
+    bus: &Bus,
+    obs: &mut Observer,
+) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    let realtime = args.clock == ClockMode::Realtime;
+    let wake = bus.wake_listener("run")?;
+    let mut children = Children { procs: Vec::new() };
+    for id in ComponentId::ALL {
+        let child = spawn(id, args, scenario_file)?;
+        eprintln!("updraft run: started {id} (pid {})", child.id());
+        children.procs.push((id, child, None));
+    }
+    let total_ticks = scenario.total_ticks() + 1;
+    let mut progress = Progress::new(total_ticks);
+    let mut figures = Figures::default();
+    let mut failures: Vec<String> = Vec::new();
+    let start = Instant::now();
+    let mut connected_at: Option<Instant> = None;
+    let mut stopping_since: Option<Instant> = None;
+    let mut ended_at: Option<Instant> = None;
+    let mut wall_s = 0.0;
+
+    let event_loop = EventLoop::new(wake);
+    let exit = event_loop.run(|_| {
+        obs.drain(&mut figures, realtime);
+        if figures.end_reason.is_some() && ended_at.is_none() {
+            ended_at = Some(Instant::now());
+            wall_s = connected_at.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0);
+        }
+        for (id, status) in children.poll() {
+            let expected = status.success() && figures.end_reason.is_some();
+            if !expected && stopping_since.is_none() {
+                failures.push(format!("{id} failed: {}", describe(&status)));
+                stopping_since = Some(Instant::now());
+                obs.shutdown_all();
+            }
+        }
+        if children.alive() == 0 {
+            return Ok(Flow::Done);
+        }
+        match connected_at {
+            None => {
+                if obs.connected().is_empty() {
+                    connected_at = Some(Instant::now());
+                    progress.start();
+                    eprintln!("updraft run: all {} components connected", ComponentId::ALL.len());
+                } else if start.elapsed() > CONNECT_TIMEOUT && stopping_since.is_none() {
+                    let names: Vec<&str> = obs.connected().iter().map(|c| c.name()).collect();
+                    failures.push(format!(
+                        "not connected after {} s: {}",
+                        CONNECT_TIMEOUT.as_secs(),
+                        names.join(", ")
+                    ));
+                    stopping_since = Some(Instant::now());
+                    obs.shutdown_all();
+                }
+            }
+            Some(_) => {
+                if let Some(k) = figures.last_tick {
+                    progress.update(k + 1, figures.last_sim_s, figures.loc_err_m());
+                }
+            }
+        }
+        let overdue = |t: Option<Instant>, limit: Duration| t.is_some_and(|t| t.elapsed() > limit);
+        if overdue(stopping_since, STOP_TIMEOUT) || overdue(ended_at, STOP_TIMEOUT * 2) {
+            for (id, _, st) in &children.procs {
+                if st.is_none() {
+                    failures.push(format!("{id} did not stop; killed"));
+                }
+            }
+            children.kill_all();
+            return Ok(Flow::Done);
+        }
+        Ok(Flow::WaitUntil(Instant::now() + POLL_PERIOD))
+    })?;
+    let interrupted = matches!(exit, Exit::Signal | Exit::Orphaned);
+    if interrupted {
+        // The children of a terminal's Ctrl-C got the signal too; tell them anyway
+        // (a `kill -INT` reaches only this process) and give them time to finish.
+        obs.shutdown_all();
+        let deadline = Instant::now() + STOP_TIMEOUT;
+        while children.alive() > 0 && Instant::now() < deadline {
+            children.poll();
+            // Bounded reaping during shutdown only; the run itself never polls.
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        children.kill_all();
+    }
+    progress.finish();
+    obs.drain(&mut figures, realtime);
+    if wall_s == 0.0 {
+        wall_s = connected_at.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0);
+    }
+    for (id, _, st) in &children.procs {
+        if let Some(s) = st
+            && !s.success()
+            && !interrupted
+            && failures.iter().all(|f| !f.starts_with(id.name()))
+            && !stopping_since.is_some_and(|_| s.code() == Some(3))
+        {
+            failures.push(format!("{id} failed: {}", describe(s)));
+        }
+    }
+
+    // The summary comes from the file: what was recorded is what the run produced.
+    let mut lost = 0;
+    match summarize_file(&args.out, scenario, figures.end_reason) {
+        Ok((summary, file_lost)) => {
+            lost = file_lost;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                println!("{summary}");
+            }
+        }
+        Err(e) => failures.push(format!("flight log {}: {e}", args.out.display())),
+    }
+    let sim_s = figures.last_sim_s;
+    eprintln!(
+        "  bench                {} clock, {} processes, {sim_s:.1} s of sim in {wall_s:.2} s wall ({:.0}x real time)",
+        args.clock,
+        ComponentId::ALL.len(),
+        sim_s / wall_s.max(1e-9)
+    );
+    if realtime && figures.ticks_seen > 0 {
+        let ms = |v: Option<f64>| v.map(|x| format!("{:.3} ms", x * 1e-6)).unwrap_or("-".into());
+        eprintln!(
+            "  tick jitter          p50 {}  p99 {}  max {}",
+            ms(percentile(&figures.lateness_ns, 50.0)),
+            ms(percentile(&figures.lateness_ns, 99.0)),
+            ms(percentile(&figures.lateness_ns, 100.0)),
+        );
+        eprintln!(
+            "  ticks on time        {:.3} % ({} of {})",
+            100.0 * figures.on_time as f64 / figures.ticks_seen as f64,
+            figures.on_time,
+            figures.ticks_seen
+        );
+        eprintln!(
+            "  truth-to-estimate    p50 {}  p99 {}  ({} estimates)",
+            ms(percentile(&figures.latency_ns, 50.0)),
+            ms(percentile(&figures.latency_ns, 99.0)),
+            figures.latency_ns.len()
+        );
+    }
+    eprintln!("  flight log           {}", args.out.display());
+    if lost > 0 {
+        failures.push(format!("{lost} message(s) lost (see the file's loss counts)"));
+    }
+    if interrupted {
+        eprintln!("updraft run: interrupted; the flight log holds the run so far");
+    }
+    for f in &failures {
+        eprintln!("error: {f}");
+    }
+    Ok(if !failures.is_empty() {
+        ExitCode::FAILURE
+    } else if interrupted {
+        ExitCode::from(130)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// Reads the recorded run back and summarises it with the pipeline's summary; returns
+/// it and the number of lost messages.
+pub fn summarize_file(
+    path: &std::path::Path,
+    scenario: &Scenario,
+    end_reason: Option<u32>,
+) -> Result<(RunSummary, u64), String> {
+    let log = FlightLog::open(path).map_err(|e| e.to_string())?;
+    if !log.is_complete() {
+        return Err("the file is not complete (no summary section)".into());
+    }
+    let record = RunRecord {
+        truths: log.read_all::<PlantTruth>().messages,
+        navs: log.read_all::<NavState>().messages,
+        airs: log.read_all::<AirData>().messages,
+        energies: log.read_all::<EnergyRate>().messages,
+        estimates: log.read_all::<ThermalEstimate>().messages,
+        commands: log.read_all::<GuidanceCommand>().messages,
+        end: match end_reason {
+            Some(ack_flags::END_DURATION_REACHED) => Some(RunEnd::DurationReached),
+            Some(ack_flags::END_GROUND_CONTACT) => Some(RunEnd::GroundContact),
+            Some(ack_flags::END_LEFT_REGION) => Some(RunEnd::LeftRegion),
+            _ => None,
+        },
+    };
+    let mut summary = record.summary(scenario);
+    let lost = log.losses().map(|r| r.total().lost).unwrap_or(0);
+    summary.messages.lost = lost;
+    Ok((summary, lost))
+}
