@@ -37,7 +37,11 @@ use crate::CliResult;
 pub struct CampaignArgs {
     /// Estimators to compare: pf, apf, rpf, rapf (particle filters), ekf (ArduSoar-style),
     /// centroid (XCSoar-style).
-    #[arg(long, value_delimiter = ',', default_value = "pf,apf,rpf,rapf,ekf,centroid")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "pf,apf,rpf,rapf,ekf,centroid"
+    )]
     pub filters: Vec<String>,
     /// Particle counts for the particle filters.
     #[arg(long, value_delimiter = ',', default_value = "600,2000")]
@@ -58,9 +62,10 @@ pub struct CampaignArgs {
     /// `filter.update_hz=1,2,5,10` or `thermal_field.truth_model=allen-reference,gaussian`.
     #[arg(long)]
     pub vary: Option<String>,
-    /// Output directory (created): table.md, runs.csv, summary.json, campaign.json.
+    /// Output directory (created): table.md, runs.csv, summary.json, campaign.json
+    /// (and plots of a sweep). Required.
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Run only shard K of N (1-based, `K/N`): runs i with i mod N = K − 1.
     #[arg(long)]
     pub shard: Option<String>,
@@ -189,17 +194,29 @@ impl RunRow {
     fn from_csv(line: &str, where_: &str) -> Result<Self, String> {
         let cells = split_csv(line);
         if cells.len() != CSV_HEADER.split(',').count() {
-            return Err(format!("{where_}: {} fields, expected {}", cells.len(), CSV_HEADER.split(',').count()));
+            return Err(format!(
+                "{where_}: {} fields, expected {}",
+                cells.len(),
+                CSV_HEADER.split(',').count()
+            ));
         }
         let f = |i: usize| -> Result<Option<f64>, String> {
             if cells[i].is_empty() {
                 Ok(None)
             } else {
-                cells[i].parse().map(Some).map_err(|_| format!("{where_}: field {} = {:?} is not a number", i + 1, cells[i]))
+                cells[i].parse().map(Some).map_err(|_| {
+                    format!("{where_}: field {} = {:?} is not a number", i + 1, cells[i])
+                })
             }
         };
         let u = |i: usize| -> Result<u64, String> {
-            cells[i].parse().map_err(|_| format!("{where_}: field {} = {:?} is not an integer", i + 1, cells[i]))
+            cells[i].parse().map_err(|_| {
+                format!(
+                    "{where_}: field {} = {:?} is not an integer",
+                    i + 1,
+                    cells[i]
+                )
+            })
         };
         Ok(Self {
             vary_value: cells[0].clone(),
@@ -230,7 +247,11 @@ impl RunRow {
 }
 
 fn csv_escape(s: &str) -> String {
-    if s.contains([',', '"']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() }
+    if s.contains([',', '"']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
 }
 
 fn split_csv(line: &str) -> Vec<String> {
@@ -266,26 +287,41 @@ pub struct CampaignInfo {
     pub version: String,
 }
 
-fn parse_filters(names: &[String], particles: &[u32], vary_key: Option<&str>, scenario: &Scenario) -> Result<Vec<EstimatorSpec>, String> {
+fn parse_filters(
+    names: &[String],
+    particles: &[u32],
+    vary_key: Option<&str>,
+    scenario: &Scenario,
+) -> Result<Vec<EstimatorSpec>, String> {
     let mut specs = Vec::new();
     for name in names {
         let name = name.trim().to_ascii_lowercase();
         match name.as_str() {
             "ekf" | "centroid" => specs.push(EstimatorSpec { name, particles: 0 }),
             other => {
-                other.parse::<FilterKind>().map_err(|e| format!("--filters: {e} (or ekf, centroid)"))?;
+                other
+                    .parse::<FilterKind>()
+                    .map_err(|e| format!("--filters: {e} (or ekf, centroid)"))?;
                 if vary_key == Some("filter.particles") {
                     // The swept key sets the count; see `cell_particles`.
-                    specs.push(EstimatorSpec { name, particles: scenario.filter.particles });
+                    specs.push(EstimatorSpec {
+                        name,
+                        particles: scenario.filter.particles,
+                    });
                 } else {
                     if particles.is_empty() {
                         return Err("--particles needs at least one count".into());
                     }
                     for &n in particles {
                         if n == 0 || n > 1_000_000 {
-                            return Err(format!("--particles: each count must be in [1, 1000000], got {n}"));
+                            return Err(format!(
+                                "--particles: each count must be in [1, 1000000], got {n}"
+                            ));
                         }
-                        specs.push(EstimatorSpec { name: name.clone(), particles: n });
+                        specs.push(EstimatorSpec {
+                            name: name.clone(),
+                            particles: n,
+                        });
                     }
                 }
             }
@@ -299,9 +335,17 @@ fn parse_filters(names: &[String], particles: &[u32], vary_key: Option<&str>, sc
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
-    let (k, n) = s.split_once('/').ok_or_else(|| format!("--shard must be K/N, got {s:?}"))?;
-    let k: usize = k.trim().parse().map_err(|_| format!("--shard: K = {k:?} is not a number"))?;
-    let n: usize = n.trim().parse().map_err(|_| format!("--shard: N = {n:?} is not a number"))?;
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("--shard must be K/N, got {s:?}"))?;
+    let k: usize = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("--shard: K = {k:?} is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("--shard: N = {n:?} is not a number"))?;
     if n == 0 || k == 0 || k > n {
         return Err(format!("--shard must satisfy 1 <= K <= N, got {k}/{n}"));
     }
@@ -309,12 +353,20 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
 }
 
 /// Flies run `run` of `scenario` once and scores every estimator on it.
-fn run_one(scenario: &Scenario, run: usize, campaign_seed: u64, vary_value: &str, specs: &[EstimatorSpec], vary_particles: bool) -> Result<Vec<RunRow>, String> {
+fn run_one(
+    scenario: &Scenario,
+    run: usize,
+    campaign_seed: u64,
+    vary_value: &str,
+    specs: &[EstimatorSpec],
+    vary_particles: bool,
+) -> Result<Vec<RunRow>, String> {
     let mut sc = scenario.clone();
     sc.seed = streams::derive_seed(campaign_seed, run as u64);
     let record = updraft_pipeline::run(&sc).map_err(|e| format!("run {run}: {e}"))?;
     let end_reason = record.end.map(|e| e.name().to_string()).unwrap_or_default();
-    let nav_by_tick: BTreeMap<u64, &NavState> = record.navs.iter().map(|n| (n.header.tick, n)).collect();
+    let nav_by_tick: BTreeMap<u64, &NavState> =
+        record.navs.iter().map(|n| (n.header.tick, n)).collect();
     let mut rows = Vec::with_capacity(specs.len());
     for spec in specs {
         let mut spec = spec.clone();
@@ -330,8 +382,22 @@ fn run_one(scenario: &Scenario, run: usize, campaign_seed: u64, vary_value: &str
                 estimates.push(out);
             }
         }
-        let s = updraft_pipeline::summarize(&sc, &record.truths, &estimates, &record.energies, &record.navs);
-        rows.push(row_from_summary(&s, &spec, run, sc.seed, vary_value, &end_reason, &estimates));
+        let s = updraft_pipeline::summarize(
+            &sc,
+            &record.truths,
+            &estimates,
+            &record.energies,
+            &record.navs,
+        );
+        rows.push(row_from_summary(
+            &s,
+            &spec,
+            run,
+            sc.seed,
+            vary_value,
+            &end_reason,
+            &estimates,
+        ));
     }
     Ok(rows)
 }
@@ -343,11 +409,27 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     }
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
 }
 
-fn row_from_summary(s: &RunSummary, spec: &EstimatorSpec, run: usize, seed: u64, vary_value: &str, end_reason: &str, estimates: &[ThermalEstimate]) -> RunRow {
-    let update_us = if spec.particles > 0 { median(estimates.iter().map(|e| e.update_time_us).collect()) } else { None };
+fn row_from_summary(
+    s: &RunSummary,
+    spec: &EstimatorSpec,
+    run: usize,
+    seed: u64,
+    vary_value: &str,
+    end_reason: &str,
+    estimates: &[ThermalEstimate],
+) -> RunRow {
+    let update_us = if spec.particles > 0 {
+        median(estimates.iter().map(|e| e.update_time_us).collect())
+    } else {
+        None
+    };
     RunRow {
         vary_value: vary_value.to_string(),
         run,
@@ -376,7 +458,9 @@ fn row_from_summary(s: &RunSummary, spec: &EstimatorSpec, run: usize, seed: u64,
 }
 
 /// Pooled mean and std of per-run (count, mean, std) groups.
-fn pooled(groups: impl Iterator<Item = (u64, Option<f64>, Option<f64>)>) -> (Option<f64>, Option<f64>) {
+fn pooled(
+    groups: impl Iterator<Item = (u64, Option<f64>, Option<f64>)>,
+) -> (Option<f64>, Option<f64>) {
     let (mut n, mut s1, mut s2) = (0.0, 0.0, 0.0);
     for (c, m, sd) in groups {
         if let (Some(m), Some(sd)) = (m, sd)
@@ -424,7 +508,11 @@ pub struct CellSummary {
 /// `wrong` — in more than 10 % of the high-trust estimates the error exceeds r2, or
 /// locked in under 50 % of the runs (it settles on a wrong solution or none);
 /// `unstable` — otherwise (it finds the thermal but does not hold it).
-fn verdict(lock_rate: f64, loc_err_mean_m: Option<f64>, wrong_lock_rate: Option<f64>) -> &'static str {
+fn verdict(
+    lock_rate: f64,
+    loc_err_mean_m: Option<f64>,
+    wrong_lock_rate: Option<f64>,
+) -> &'static str {
     if lock_rate >= 0.9 && loc_err_mean_m.is_some_and(|e| e < 30.0) {
         "good"
     } else if wrong_lock_rate.is_some_and(|w| w > 0.1) || lock_rate < 0.5 {
@@ -445,12 +533,37 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<CellSummary> {
     cells
         .into_iter()
         .map(|(value, name, particles)| {
-            let rs: Vec<&RunRow> = rows.iter().filter(|r| r.vary_value == value && r.estimator == name && r.particles == particles).collect();
-            let (loc_m, loc_s) = pooled(rs.iter().map(|r| (r.window_estimates, r.loc_err_mean_m, r.loc_err_std_m)));
-            let (sw_m, sw_s) = pooled(rs.iter().map(|r| (r.window_estimates, r.strength_err_mean_w, r.strength_err_std_w)));
-            let (sm_m, sm_s) = pooled(rs.iter().map(|r| (r.window_estimates, r.strength_err_mean_mps, r.strength_err_std_mps)));
+            let rs: Vec<&RunRow> = rows
+                .iter()
+                .filter(|r| {
+                    r.vary_value == value && r.estimator == name && r.particles == particles
+                })
+                .collect();
+            let (loc_m, loc_s) = pooled(
+                rs.iter()
+                    .map(|r| (r.window_estimates, r.loc_err_mean_m, r.loc_err_std_m)),
+            );
+            let (sw_m, sw_s) = pooled(rs.iter().map(|r| {
+                (
+                    r.window_estimates,
+                    r.strength_err_mean_w,
+                    r.strength_err_std_w,
+                )
+            }));
+            let (sm_m, sm_s) = pooled(rs.iter().map(|r| {
+                (
+                    r.window_estimates,
+                    r.strength_err_mean_mps,
+                    r.strength_err_std_mps,
+                )
+            }));
             let lock_rate = rs.iter().filter(|r| r.locked).count() as f64 / rs.len().max(1) as f64;
-            let ttl = median(rs.iter().filter(|r| r.locked).filter_map(|r| r.lock_time_s).collect());
+            let ttl = median(
+                rs.iter()
+                    .filter(|r| r.locked)
+                    .filter_map(|r| r.lock_time_s)
+                    .collect(),
+            );
             let high: u64 = rs.iter().map(|r| r.high_trust_estimates).sum();
             let wrong: u64 = rs.iter().map(|r| r.wrong_locks).sum();
             let wrong_lock_rate = (high > 0).then(|| wrong as f64 / high as f64);
@@ -465,7 +578,9 @@ pub fn aggregate(rows: &[RunRow]) -> Vec<CellSummary> {
                 (n > 0.0).then(|| s / n)
             };
             let hi_err = weighted(&|r| r.high_trust_err_m, &|r| r.high_trust_estimates as f64);
-            let lo_err = weighted(&|r| r.low_trust_err_m, &|r| r.all_estimates.saturating_sub(r.high_trust_estimates) as f64);
+            let lo_err = weighted(&|r| r.low_trust_err_m, &|r| {
+                r.all_estimates.saturating_sub(r.high_trust_estimates) as f64
+            });
             let upd: Vec<f64> = rs.iter().filter_map(|r| r.update_us_median).collect();
             let upd_std = (upd.len() > 1).then(|| {
                 let m = upd.iter().sum::<f64>() / upd.len() as f64;
@@ -505,16 +620,25 @@ fn fmt_pm(m: Option<f64>, s: Option<f64>, digits: usize) -> String {
 }
 
 fn fmt_o(v: Option<f64>, digits: usize, unit: &str) -> String {
-    v.map(|v| format!("{v:.digits$}{unit}")).unwrap_or_else(|| "–".into())
+    v.map(|v| format!("{v:.digits$}{unit}"))
+        .unwrap_or_else(|| "–".into())
 }
 
 fn table_md(info: &CampaignInfo, cells: &[CellSummary]) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "# Campaign: {} — {} runs × {:.0} s, seed {}\n", info.scenario, info.runs, info.duration_s, info.seed);
+    let _ = writeln!(
+        s,
+        "# Campaign: {} — {} runs × {:.0} s, seed {}\n",
+        info.scenario, info.runs, info.duration_s, info.seed
+    );
     if let Some(k) = &info.vary_key {
         let _ = writeln!(s, "Swept: `{k}` = {}\n", info.vary_values.join(", "));
     }
-    let _ = writeln!(s, "Localization and strength errors: µ ± σ over every steady-state estimate of every run. Lock: error < 30 m for ≥ 90 % of the window. Wrong lock: a high-trust (≥ {}) estimate with error > r2. Update time: wall time per filter update (this machine), median ± σ over runs.\n", info.lock_trust);
+    let _ = writeln!(
+        s,
+        "Localization and strength errors: µ ± σ over every steady-state estimate of every run. Lock: error < 30 m for ≥ 90 % of the window. Wrong lock: a high-trust (≥ {}) estimate with error > r2. Update time: wall time per filter update (this machine), median ± σ over runs.\n",
+        info.lock_trust
+    );
     let vary = info.vary_key.is_some();
     let _ = writeln!(
         s,
@@ -523,21 +647,35 @@ fn table_md(info: &CampaignInfo, cells: &[CellSummary]) -> String {
         info.lock_trust,
         info.lock_trust
     );
-    let _ = writeln!(s, "|{}---|---|---|---|---|---|---|---|---|---|---|", if vary { "---|" } else { "" });
+    let _ = writeln!(
+        s,
+        "|{}---|---|---|---|---|---|---|---|---|---|---|",
+        if vary { "---|" } else { "" }
+    );
     for c in cells {
         let _ = writeln!(
             s,
             "| {}{} | {} | {} | {} | {} | {} | {:.0} % | {} | {} | {} / {} | {} |",
-            if vary { format!("{} | ", c.vary_value) } else { String::new() },
+            if vary {
+                format!("{} | ", c.vary_value)
+            } else {
+                String::new()
+            },
             c.estimator,
-            if c.particles > 0 { c.particles.to_string() } else { "–".into() },
+            if c.particles > 0 {
+                c.particles.to_string()
+            } else {
+                "–".into()
+            },
             fmt_pm(c.loc_err_mean_m, c.loc_err_std_m, 1),
             fmt_pm(c.strength_err_mean_w, c.strength_err_std_w, 1),
             fmt_pm(c.strength_err_mean_mps, c.strength_err_std_mps, 2),
             fmt_pm(c.update_us_median, c.update_us_std, 1),
             100.0 * c.lock_rate,
             fmt_o(c.time_to_lock_median_s, 0, ""),
-            c.wrong_lock_rate.map(|w| format!("{:.1} %", 100.0 * w)).unwrap_or_else(|| "–".into()),
+            c.wrong_lock_rate
+                .map(|w| format!("{:.1} %", 100.0 * w))
+                .unwrap_or_else(|| "–".into()),
             fmt_o(c.high_trust_err_m, 1, ""),
             fmt_o(c.low_trust_err_m, 1, ""),
             c.verdict
@@ -573,8 +711,14 @@ fn write_outputs(dir: &Path, info: &CampaignInfo, rows: &[RunRow]) -> CliResult 
     std::fs::write(dir.join("runs.csv"), csv)?;
     let cells = aggregate(rows);
     std::fs::write(dir.join("table.md"), table_md(info, &cells))?;
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary_json(&cells, info.vary_key.as_deref()))? + "\n")?;
-    std::fs::write(dir.join("campaign.json"), serde_json::to_string_pretty(info)? + "\n")?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary_json(&cells, info.vary_key.as_deref()))? + "\n",
+    )?;
+    std::fs::write(
+        dir.join("campaign.json"),
+        serde_json::to_string_pretty(info)? + "\n",
+    )?;
     if let Some(key) = &info.vary_key {
         crate::campaign_plot::error_vs_value(dir, key, &info.vary_values, &cells)?;
     }
@@ -582,6 +726,10 @@ fn write_outputs(dir: &Path, info: &CampaignInfo, rows: &[RunRow]) -> CliResult 
 }
 
 pub fn run(args: CampaignArgs) -> CliResult {
+    let out_dir = args
+        .out
+        .clone()
+        .ok_or("campaign needs --out DIR (where table.md, runs.csv and summary.json go)")?;
     let mut base = crate::scenario_cmd::load_or_default(args.scenario.as_ref())?;
     if let Some(d) = args.duration {
         base = base.with_override("duration_s", &format!("{d}"))?;
@@ -592,8 +740,14 @@ pub fn run(args: CampaignArgs) -> CliResult {
     let campaign_seed = args.seed.unwrap_or(base.seed);
     let (vary_key, values) = match &args.vary {
         Some(v) => {
-            let (k, vals) = v.split_once('=').ok_or_else(|| format!("--vary must be KEY=V1,V2,..., got {v:?}"))?;
-            let vals: Vec<String> = vals.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+            let (k, vals) = v
+                .split_once('=')
+                .ok_or_else(|| format!("--vary must be KEY=V1,V2,..., got {v:?}"))?;
+            let vals: Vec<String> = vals
+                .split(',')
+                .map(|s| s.trim().to_string())
+                .filter(|s| !s.is_empty())
+                .collect();
             if vals.is_empty() {
                 return Err(format!("--vary {k}: no values given").into());
             }
@@ -603,28 +757,60 @@ pub fn run(args: CampaignArgs) -> CliResult {
     };
     // Every swept scenario is built and validated before any run starts.
     let scenarios: Vec<Scenario> = match &vary_key {
-        Some(k) => values.iter().map(|v| base.with_override(k, v).map_err(|e| format!("--vary {k}={v}: {e}"))).collect::<Result<_, _>>()?,
+        Some(k) => values
+            .iter()
+            .map(|v| {
+                base.with_override(k, v)
+                    .map_err(|e| format!("--vary {k}={v}: {e}"))
+            })
+            .collect::<Result<_, _>>()?,
         None => vec![base.clone()],
     };
     let specs = parse_filters(&args.filters, &args.particles, vary_key.as_deref(), &base)?;
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
-    let run_ids: Vec<usize> = (0..args.runs).filter(|i| shard.is_none_or(|(k, n)| i % n == k - 1)).collect();
-    let jobs: Vec<(usize, usize)> = (0..scenarios.len()).flat_map(|v| run_ids.iter().map(move |&r| (v, r))).collect();
-    let threads = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let run_ids: Vec<usize> = (0..args.runs)
+        .filter(|i| shard.is_none_or(|(k, n)| i % n == k - 1))
+        .collect();
+    let jobs: Vec<(usize, usize)> = (0..scenarios.len())
+        .flat_map(|v| run_ids.iter().map(move |&r| (v, r)))
+        .collect();
+    let threads = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
     let vary_particles = vary_key.as_deref() == Some("filter.particles");
 
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(jobs.len() as u64) };
-    bar.set_style(ProgressStyle::with_template("{spinner} campaign [{elapsed_precise}] {bar:40} {pos}/{len} flights (eta {eta})").expect("valid template"));
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(jobs.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} campaign [{elapsed_precise}] {bar:40} {pos}/{len} flights (eta {eta})",
+        )
+        .expect("valid template"),
+    );
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<Vec<RunRow>, String>>>> = Mutex::new(vec![None; jobs.len()]);
+    let results: Mutex<Vec<Option<Result<Vec<RunRow>, String>>>> =
+        Mutex::new(vec![None; jobs.len()]);
     std::thread::scope(|scope| {
         for _ in 0..threads.min(jobs.len()) {
             scope.spawn(|| {
                 loop {
                     let j = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&(v, r)) = jobs.get(j) else { break };
-                    let out = run_one(&scenarios[v], r, campaign_seed, &values[v], &specs, vary_particles);
-                    results.lock().expect("no worker panics while holding the lock")[j] = Some(out);
+                    let out = run_one(
+                        &scenarios[v],
+                        r,
+                        campaign_seed,
+                        &values[v],
+                        &specs,
+                        vary_particles,
+                    );
+                    results
+                        .lock()
+                        .expect("no worker panics while holding the lock")[j] = Some(out);
                     bar.inc(1);
                 }
             });
@@ -647,9 +833,12 @@ pub fn run(args: CampaignArgs) -> CliResult {
         shard,
         version: env!("CARGO_PKG_VERSION").to_string(),
     };
-    write_outputs(&args.out, &info, &rows)?;
-    print!("{}", std::fs::read_to_string(args.out.join("table.md"))?);
-    eprintln!("wrote {}/{{table.md,runs.csv,summary.json,campaign.json}}", args.out.display());
+    write_outputs(&out_dir, &info, &rows)?;
+    print!("{}", std::fs::read_to_string(out_dir.join("table.md"))?);
+    eprintln!(
+        "wrote {}/{{table.md,runs.csv,summary.json,campaign.json}}",
+        out_dir.display()
+    );
     Ok(())
 }
 
@@ -658,41 +847,77 @@ pub fn merge(args: MergeArgs) -> CliResult {
     let mut info: Option<CampaignInfo> = None;
     let mut rows: Vec<RunRow> = Vec::new();
     for dir in &args.dirs {
-        let text = std::fs::read_to_string(dir.join("campaign.json")).map_err(|e| format!("{}: cannot read campaign.json: {e}", dir.display()))?;
-        let mut i: CampaignInfo = serde_json::from_str(&text).map_err(|e| format!("{}/campaign.json: {e}", dir.display()))?;
+        let text = std::fs::read_to_string(dir.join("campaign.json"))
+            .map_err(|e| format!("{}: cannot read campaign.json: {e}", dir.display()))?;
+        let mut i: CampaignInfo = serde_json::from_str(&text)
+            .map_err(|e| format!("{}/campaign.json: {e}", dir.display()))?;
         i.shard = None;
         match &info {
             None => info = Some(i),
             Some(first) if *first != i => {
-                return Err(format!("{}: a different campaign (settings in campaign.json differ from {})", dir.display(), args.dirs[0].display()).into());
+                return Err(format!(
+                    "{}: a different campaign (settings in campaign.json differ from {})",
+                    dir.display(),
+                    args.dirs[0].display()
+                )
+                .into());
             }
             Some(_) => {}
         }
-        let csv = std::fs::read_to_string(dir.join("runs.csv")).map_err(|e| format!("{}: cannot read runs.csv: {e}", dir.display()))?;
+        let csv = std::fs::read_to_string(dir.join("runs.csv"))
+            .map_err(|e| format!("{}: cannot read runs.csv: {e}", dir.display()))?;
         let mut lines = csv.lines();
         if lines.next() != Some(CSV_HEADER) {
-            return Err(format!("{}/runs.csv: unexpected header (written by another version?)", dir.display()).into());
+            return Err(format!(
+                "{}/runs.csv: unexpected header (written by another version?)",
+                dir.display()
+            )
+            .into());
         }
         for (n, line) in lines.enumerate() {
             if !line.is_empty() {
-                rows.push(RunRow::from_csv(line, &format!("{}/runs.csv line {}", dir.display(), n + 2))?);
+                rows.push(RunRow::from_csv(
+                    line,
+                    &format!("{}/runs.csv line {}", dir.display(), n + 2),
+                )?);
             }
         }
     }
     let info = info.expect("at least one dir (clap requires it)");
     // Same order as an unsharded campaign: by value, then run, then estimator order.
     let order = |r: &RunRow| {
-        let v = info.vary_values.iter().position(|x| *x == r.vary_value).unwrap_or(0);
-        let e = info.estimators.iter().position(|s| s.name == r.estimator && (s.particles == r.particles || info.vary_key.as_deref() == Some("filter.particles"))).unwrap_or(0);
+        let v = info
+            .vary_values
+            .iter()
+            .position(|x| *x == r.vary_value)
+            .unwrap_or(0);
+        let e = info
+            .estimators
+            .iter()
+            .position(|s| {
+                s.name == r.estimator
+                    && (s.particles == r.particles
+                        || info.vary_key.as_deref() == Some("filter.particles"))
+            })
+            .unwrap_or(0);
         (v, r.run, e)
     };
     rows.sort_by_key(order);
     for w in rows.windows(2) {
         if order(&w[0]) == order(&w[1]) {
-            return Err(format!("run {} of {} appears in two shards", w[0].run, w[0].estimator).into());
+            return Err(format!(
+                "run {} of {} appears in two shards",
+                w[0].run, w[0].estimator
+            )
+            .into());
         }
     }
-    let out = args.out.unwrap_or_else(|| args.dirs[0].parent().unwrap_or(Path::new(".")).join("merged"));
+    let out = args.out.unwrap_or_else(|| {
+        args.dirs[0]
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join("merged")
+    });
     write_outputs(&out, &info, &rows)?;
     print!("{}", std::fs::read_to_string(out.join("table.md"))?);
     eprintln!("merged {} rows into {}", rows.len(), out.display());
@@ -739,20 +964,29 @@ mod tests {
         assert_eq!(r, back);
         let r = row(4, "ekf", None);
         assert_eq!(RunRow::from_csv(&r.to_csv(), "test").unwrap(), r);
-        assert!(RunRow::from_csv("1,2,3", "x").unwrap_err().contains("fields"));
+        assert!(
+            RunRow::from_csv("1,2,3", "x")
+                .unwrap_err()
+                .contains("fields")
+        );
     }
 
     #[test]
     fn pooled_statistics_combine_runs() {
         // Two runs of 100 samples: means 10 and 20, each with std 2.
-        let (m, s) = pooled([(100, Some(10.0), Some(2.0)), (100, Some(20.0), Some(2.0))].into_iter());
+        let (m, s) =
+            pooled([(100, Some(10.0), Some(2.0)), (100, Some(20.0), Some(2.0))].into_iter());
         assert!((m.unwrap() - 15.0).abs() < 1e-12);
         assert!((s.unwrap() - (4.0f64 + 25.0).sqrt()).abs() < 1e-12);
     }
 
     #[test]
     fn aggregate_counts_locks_and_wrong_locks() {
-        let rows = vec![row(0, "rapf", Some(5.0)), row(1, "rapf", Some(50.0)), row(0, "ekf", None)];
+        let rows = vec![
+            row(0, "rapf", Some(5.0)),
+            row(1, "rapf", Some(50.0)),
+            row(0, "ekf", None),
+        ];
         let cells = aggregate(&rows);
         assert_eq!(cells.len(), 2);
         assert_eq!(cells[0].lock_rate, 0.5);
@@ -775,6 +1009,10 @@ mod tests {
         let s = Scenario::default();
         let specs = parse_filters(&["rapf".into(), "ekf".into()], &[600, 2000], None, &s).unwrap();
         assert_eq!(specs.len(), 3);
-        assert!(parse_filters(&["kalman".into()], &[600], None, &s).unwrap_err().contains("kalman"));
+        assert!(
+            parse_filters(&["kalman".into()], &[600], None, &s)
+                .unwrap_err()
+                .contains("kalman")
+        );
     }
 }

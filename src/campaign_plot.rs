@@ -7,9 +7,17 @@ use updraft_flight_recorder::plot::{LinePlot, Mark, PALETTE, Series, line_plot};
 use crate::campaign_cmd::CellSummary;
 
 /// Writes `error_vs_<key>.{png,svg}` and `lock_rate_vs_<key>.{png,svg}` into `dir`.
-pub fn error_vs_value(dir: &Path, key: &str, values: &[String], cells: &[CellSummary]) -> Result<(), Box<dyn std::error::Error>> {
+pub fn error_vs_value(
+    dir: &Path,
+    key: &str,
+    values: &[String],
+    cells: &[CellSummary],
+) -> Result<(), Box<dyn std::error::Error>> {
     // Numeric values are placed at their value; others at their index, named in the label.
-    let numeric: Option<Vec<f64>> = values.iter().map(|v| v.parse::<f64>().ok().filter(|x| x.is_finite())).collect();
+    let numeric: Option<Vec<f64>> = values
+        .iter()
+        .map(|v| v.parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect();
     let x_of = |v: &str| -> f64 {
         let i = values.iter().position(|x| x == v).unwrap_or(0);
         numeric.as_ref().map_or(i as f64, |n| n[i])
@@ -17,7 +25,11 @@ pub fn error_vs_value(dir: &Path, key: &str, values: &[String], cells: &[CellSum
     let x_label = if numeric.is_some() {
         key.to_string()
     } else {
-        let names: Vec<String> = values.iter().enumerate().map(|(i, v)| format!("{i} = {v}")).collect();
+        let names: Vec<String> = values
+            .iter()
+            .enumerate()
+            .map(|(i, v)| format!("{i} = {v}"))
+            .collect();
         format!("{key} ({})", names.join(", "))
     };
     let mut estimators: Vec<(String, u32)> = Vec::new();
@@ -26,12 +38,23 @@ pub fn error_vs_value(dir: &Path, key: &str, values: &[String], cells: &[CellSum
             estimators.push((c.estimator.clone(), c.particles));
         }
     }
-    let mut err_plot = LinePlot::new(format!("Localization error vs {key}"), &x_label, "localization error, steady state (m)");
+    let mut err_plot = LinePlot::new(
+        format!("Localization error vs {key}"),
+        &x_label,
+        "localization error, steady state (m)",
+    );
     let mut lock_plot = LinePlot::new(format!("Lock rate vs {key}"), &x_label, "runs locked (%)");
     lock_plot.y_range = Some((0.0, 105.0));
     for (i, (name, particles)) in estimators.iter().enumerate() {
-        let label = if *particles > 0 { format!("{name} {particles}") } else { name.clone() };
-        let mine: Vec<&CellSummary> = cells.iter().filter(|c| &c.estimator == name && c.particles == *particles).collect();
+        let label = if *particles > 0 {
+            format!("{name} {particles}")
+        } else {
+            name.clone()
+        };
+        let mine: Vec<&CellSummary> = cells
+            .iter()
+            .filter(|c| &c.estimator == name && c.particles == *particles)
+            .collect();
         let color = PALETTE[i % PALETTE.len()];
         let (mut pts, mut errs) = (Vec::new(), Vec::new());
         for c in &mine {
@@ -41,10 +64,19 @@ pub fn error_vs_value(dir: &Path, key: &str, values: &[String], cells: &[CellSum
             }
         }
         if !pts.is_empty() {
-            err_plot.series.push(Series::line(&label, pts, color).with_mark(Mark::LineAndDots).with_errors(errs));
+            err_plot.series.push(
+                Series::line(&label, pts, color)
+                    .with_mark(Mark::LineAndDots)
+                    .with_errors(errs),
+            );
         }
-        let locks: Vec<(f64, f64)> = mine.iter().map(|c| (x_of(&c.vary_value), 100.0 * c.lock_rate)).collect();
-        lock_plot.series.push(Series::line(&label, locks, color).with_mark(Mark::LineAndDots));
+        let locks: Vec<(f64, f64)> = mine
+            .iter()
+            .map(|c| (x_of(&c.vary_value), 100.0 * c.lock_rate))
+            .collect();
+        lock_plot
+            .series
+            .push(Series::line(&label, locks, color).with_mark(Mark::LineAndDots));
     }
     let stem = key.replace(['.', '[', ']', '/'], "_");
     line_plot(&dir.join(format!("error_vs_{stem}")), &err_plot)?;

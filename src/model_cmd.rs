@@ -67,17 +67,28 @@ pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) 
                     break line;
                 }
             }
-            None => return Err("empty input: expected a CSV header with zi_m,wstar_mps,h_m,r_m".into()),
+            None => {
+                return Err("empty input: expected a CSV header with zi_m,wstar_mps,h_m,r_m".into());
+            }
         }
     };
     let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
     let find = |name: &str| names.iter().position(|n| n == name);
     let required = |name: &str| {
-        find(name).ok_or_else(|| format!("line 1: the header has no {name} column (need zi_m,wstar_mps,h_m,r_m)"))
+        find(name).ok_or_else(|| {
+            format!("line 1: the header has no {name} column (need zi_m,wstar_mps,h_m,r_m)")
+        })
     };
-    let (i_zi, i_ws, i_h, i_r) = (required("zi_m")?, required("wstar_mps")?, required("h_m")?, required("r_m")?);
+    let (i_zi, i_ws, i_h, i_r) = (
+        required("zi_m")?,
+        required("wstar_mps")?,
+        required("h_m")?,
+        required("r_m")?,
+    );
     let (i_n, i_a) = (find("n_thermals"), find("area_m2"));
-    let keep: Vec<usize> = (0..names.len()).filter(|&i| !OUTPUT_COLUMNS.contains(&names[i].as_str())).collect();
+    let keep: Vec<usize> = (0..names.len())
+        .filter(|&i| !OUTPUT_COLUMNS.contains(&names[i].as_str()))
+        .collect();
 
     let mut head: Vec<&str> = keep.iter().map(|&i| names[i].as_str()).collect();
     head.extend(OUTPUT_COLUMNS);
@@ -91,12 +102,20 @@ pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) 
         }
         let cells: Vec<&str> = line.split(',').map(str::trim).collect();
         if cells.len() != names.len() {
-            return Err(format!("line {line_no}: {} fields, the header has {}", cells.len(), names.len()).into());
+            return Err(format!(
+                "line {line_no}: {} fields, the header has {}",
+                cells.len(),
+                names.len()
+            )
+            .into());
         }
         let num = |i: usize| -> Result<f64, String> {
-            let v: f64 = cells[i]
-                .parse()
-                .map_err(|_| format!("line {line_no}: {} = {:?} is not a number", names[i], cells[i]))?;
+            let v: f64 = cells[i].parse().map_err(|_| {
+                format!(
+                    "line {line_no}: {} = {:?} is not a number",
+                    names[i], cells[i]
+                )
+            })?;
             if v.is_finite() {
                 Ok(v)
             } else {
@@ -111,19 +130,27 @@ pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) 
             return Err(format!("line {line_no}: wstar_mps must be >= 0, got {ws}").into());
         }
         if r < 0.0 {
-            return Err(format!("line {line_no}: r_m is a distance and must be >= 0, got {r}").into());
+            return Err(
+                format!("line {line_no}: r_m is a distance and must be >= 0, got {r}").into(),
+            );
         }
         let area = i_a.map(num).transpose()?.unwrap_or(0.0);
         let sink = if area > 0.0 {
             let n = match i_n {
                 Some(i) => num(i)?,
-                None => return Err(format!("line {line_no}: area_m2 > 0 needs an n_thermals column").into()),
+                None => {
+                    return Err(
+                        format!("line {line_no}: area_m2 > 0 needs an n_thermals column").into(),
+                    );
+                }
             };
             let sink = RegionSink::new(n, area).map_err(|e| format!("line {line_no}: {e}"))?;
             updraft::check_sink(zi, h, sink).map_err(|e| format!("line {line_no}: {e}"))?;
             Some(sink)
         } else if area < 0.0 {
-            return Err(format!("line {line_no}: area_m2 must be >= 0 (0: no sink), got {area}").into());
+            return Err(
+                format!("line {line_no}: area_m2 must be >= 0 (0: no sink), got {area}").into(),
+            );
         } else {
             None
         };
@@ -149,7 +176,8 @@ mod tests {
 
     fn run_csv(text: &str) -> Result<String, String> {
         let mut out = Vec::new();
-        allen_csv(UpdraftModel::AllenReference, text.as_bytes(), &mut out).map_err(|e| e.to_string())?;
+        allen_csv(UpdraftModel::AllenReference, text.as_bytes(), &mut out)
+            .map_err(|e| e.to_string())?;
         Ok(String::from_utf8(out).unwrap())
     }
 
@@ -181,7 +209,8 @@ mod tests {
         assert!(e.contains("r_m"), "{e}");
         let e = run_csv("zi_m,wstar_mps,h_m,r_m\n-5,2.56,300,0\n").unwrap_err();
         assert!(e.contains("zi_m must be > 0"), "{e}");
-        let e = run_csv("zi_m,wstar_mps,h_m,r_m,n_thermals,area_m2\n1401,2.56,300,0,1000,10000\n").unwrap_err();
+        let e = run_csv("zi_m,wstar_mps,h_m,r_m,n_thermals,area_m2\n1401,2.56,300,0,1000,10000\n")
+            .unwrap_err();
         assert!(e.contains("line 2"), "{e}");
     }
 

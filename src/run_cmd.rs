@@ -249,9 +249,7 @@ fn spawn(
         }
         _ => {}
     }
-    Ok(cmd
-        .spawn()
-        .map_err(|e| format!("cannot start {id}: {e}"))?)
+    Ok(cmd.spawn().map_err(|e| format!("cannot start {id}: {e}"))?)
 }
 
 fn describe(status: &ExitStatus) -> String {
@@ -347,7 +345,9 @@ fn supervise(
         obs.drain(&mut figures, realtime);
         if figures.end_reason.is_some() && ended_at.is_none() {
             ended_at = Some(Instant::now());
-            wall_s = connected_at.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0);
+            wall_s = connected_at
+                .map(|t| t.elapsed().as_secs_f64())
+                .unwrap_or(0.0);
         }
         for (id, status) in children.poll() {
             let expected = status.success() && figures.end_reason.is_some();
@@ -365,7 +365,10 @@ fn supervise(
                 if obs.connected().is_empty() {
                     connected_at = Some(Instant::now());
                     progress.start();
-                    eprintln!("updraft run: all {} components connected", ComponentId::ALL.len());
+                    eprintln!(
+                        "updraft run: all {} components connected",
+                        ComponentId::ALL.len()
+                    );
                 } else if start.elapsed() > CONNECT_TIMEOUT && stopping_since.is_none() {
                     let names: Vec<&str> = obs.connected().iter().map(|c| c.name()).collect();
                     failures.push(format!(
@@ -411,7 +414,9 @@ fn supervise(
     progress.finish();
     obs.drain(&mut figures, realtime);
     if wall_s == 0.0 {
-        wall_s = connected_at.map(|t| t.elapsed().as_secs_f64()).unwrap_or(0.0);
+        wall_s = connected_at
+            .map(|t| t.elapsed().as_secs_f64())
+            .unwrap_or(0.0);
     }
     for (id, _, st) in &children.procs {
         if let Some(s) = st
@@ -445,7 +450,10 @@ fn supervise(
         sim_s / wall_s.max(1e-9)
     );
     if realtime && figures.ticks_seen > 0 {
-        let ms = |v: Option<f64>| v.map(|x| format!("{:.3} ms", x * 1e-6)).unwrap_or("-".into());
+        let ms = |v: Option<f64>| {
+            v.map(|x| format!("{:.3} ms", x * 1e-6))
+                .unwrap_or("-".into())
+        };
         eprintln!(
             "  tick jitter          p50 {}  p99 {}  max {}",
             ms(percentile(&figures.lateness_ns, 50.0)),
@@ -467,7 +475,9 @@ fn supervise(
     }
     eprintln!("  flight log           {}", args.out.display());
     if lost > 0 {
-        failures.push(format!("{lost} message(s) lost (see the file's loss counts)"));
+        failures.push(format!(
+            "{lost} message(s) lost (see the file's loss counts)"
+        ));
     }
     if interrupted {
         eprintln!("updraft run: interrupted; the flight log holds the run so far");

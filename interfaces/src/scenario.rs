@@ -447,13 +447,22 @@ pub struct FilterConfig {
     pub alpha_slow: f64,
     /// Fast average-likelihood filter rate α_fast (per update).
     pub alpha_fast: f64,
-    /// Drift-velocity change per update δdrift (σ of |ε|), m/s.
+    /// Drift-velocity change per update δdrift (σ of |ε|), m/s. Default 0.02 (was
+    /// 0.05): at 5 Hz that is a 0.045 m/s/√s random walk, about twice the truth's
+    /// default drift noise; 0.05 let the cloud diffuse between passes (RAPF 600 on the
+    /// estimator's synthetic random-pass stream: 4.7 m RMS vs 5.5 m).
     pub drift_sigma_mps: f64,
     /// zi change per update δzi (σ), m.
     pub zi_sigma_m: f64,
     /// w* change per update δw* (σ), m/s.
     pub wstar_sigma_mps: f64,
-    /// Observation noise σ = K1 |h| + K2: the relative part K1.
+    /// Observation noise σ = K1 |h| + K2: the relative part K1. Default 0.2 (the
+    /// paper's 0.5 is kept as a scenario value): with σ depending on the particle's
+    /// own prediction h, the likelihood peaks at `h ≈ z − K1 σ`, not at `h = z`, so a
+    /// large K1 favours hypotheses that under-predict (a weaker or farther thermal):
+    /// ≈ 17 W of bias in the core at K1 = 0.5, ≈ 2.4 W at 0.2. On the estimator's
+    /// synthetic random-pass stream (RAPF, 600 particles) K1 = 0.5 gives 6.9 m RMS
+    /// localisation and 11 W strength error, 0.2 gives 4.7 m and 3.7 W.
     pub k1: f64,
     /// Observation noise σ = K1 |h| + K2: the constant part K2, W.
     pub k2_w: f64,
@@ -481,10 +490,10 @@ impl Default for FilterConfig {
             regularization_gain: 0.15,
             alpha_slow: 0.05,
             alpha_fast: 0.5,
-            drift_sigma_mps: 0.05,
+            drift_sigma_mps: 0.02,
             zi_sigma_m: 5.0,
             wstar_sigma_mps: 0.01,
-            k1: 0.5,
+            k1: 0.2,
             k2_w: 2.0,
             generation_radius_m: 300.0,
             zi_mean_m: 1401.0,

@@ -21,7 +21,8 @@
 //!   `expected_energy_rate_w` at the measurement's source time, over the whole run.
 //! - **Trust calibration**: mean localization error of all estimates with trust ≥
 //!   `filter.lock_trust` vs below it; over the window, how many estimates were trusted
-//!   and how many of those were ≥ 30 m off (wrong locks).
+//!   and how many of those were farther off than the true thermal's r2 at the
+//!   aircraft's height (wrong locks: trusted, yet outside the thermal).
 //! - **Climb**: height and total-energy change from the first to the last truth, and
 //!   the propulsion energy `Σ P Δt` spent in between.
 
@@ -66,7 +67,8 @@ pub struct TrustCalibration {
     pub high_trust_fraction: Option<f64>,
     /// Estimates of the steady-state window with trust at or above the threshold.
     pub window_high_trust: u64,
-    /// Of those, the ones whose error is ≥ 30 m: a trusted but wrong estimate.
+    /// Of those, the ones whose error exceeds the true r2: trusted, yet outside the
+    /// thermal.
     pub window_wrong_locks: u64,
 }
 
@@ -169,6 +171,8 @@ struct Scored {
     strength_w: f64,
     strength_mps: f64,
     trust: f64,
+    /// True outer radius r2 of the scored thermal at the aircraft's height, m.
+    r2_true_m: f64,
 }
 
 /// Computes the summary from message slices (each in time order).
@@ -208,6 +212,7 @@ pub fn summarize(
             strength_w: e.strength_w - mass * G_MPS2 * th.wc_mps,
             strength_mps: e.strength_mps - th.wc_mps,
             trust: e.trust,
+            r2_true_m: th.r2_m,
         });
     }
     let scored: Vec<Scored> = scored
@@ -308,7 +313,7 @@ pub fn summarize(
             window_high_trust: window.iter().filter(|s| s.trust >= threshold).count() as u64,
             window_wrong_locks: window
                 .iter()
-                .filter(|s| s.trust >= threshold && s.loc_m >= LOCK_RADIUS_M)
+                .filter(|s| s.trust >= threshold && s.loc_m > s.r2_true_m)
                 .count() as u64,
         },
         climb,

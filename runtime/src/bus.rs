@@ -423,7 +423,8 @@ impl CloudIn {
             .receive()
             .map_err(|e| ipc_err("cannot receive the particle cloud", e))?
         {
-            self.queue.push_back((*s.user_header(), s.payload().to_vec()));
+            self.queue
+                .push_back((*s.user_header(), s.payload().to_vec()));
             n += 1;
         }
         Ok(n)

@@ -109,13 +109,16 @@ impl fmt::Display for ComponentId {
 impl FromStr for ComponentId {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| {
-            let names: Vec<&str> = Self::ALL.iter().map(|c| c.name()).collect();
-            format!(
-                "unknown component {s:?}: expected one of {}",
-                names.join(", ")
-            )
-        })
+        Self::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|c| c.name()).collect();
+                format!(
+                    "unknown component {s:?}: expected one of {}",
+                    names.join(", ")
+                )
+            })
     }
 }
 

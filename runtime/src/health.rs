@@ -104,7 +104,10 @@ mod tests {
         let a = r.report(49, 980_000_000, state::RUNNING, &c);
         let b = r.report(99, 1_980_000_000, state::RUNNING, &c);
         assert_eq!((a.header.seq, b.header.seq), (0, 1));
-        assert_eq!(a.component, updraft_interfaces::component_code::THERMAL_RAPF);
+        assert_eq!(
+            a.component,
+            updraft_interfaces::component_code::THERMAL_RAPF
+        );
         assert_eq!(a.rejected_inputs, 2);
     }
 }

@@ -64,7 +64,9 @@ impl std::str::FromStr for ClockMode {
         match s {
             "lockstep" => Ok(Self::Lockstep),
             "realtime" => Ok(Self::Realtime),
-            _ => Err(format!("unknown clock {s:?}: expected lockstep or realtime")),
+            _ => Err(format!(
+                "unknown clock {s:?}: expected lockstep or realtime"
+            )),
         }
     }
 }

@@ -215,7 +215,12 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
                     shell.counters.rejected_inputs = stage.rejected_inputs();
                     shell.counters.missing_inputs = shell.gate.skipped_ticks();
                     if shell.health.due(next) {
-                        shell.publish_health(next, t.sim_time_ns, state::RUNNING, &mut published)?;
+                        shell.publish_health(
+                            next,
+                            t.sim_time_ns,
+                            state::RUNNING,
+                            &mut published,
+                        )?;
                     }
                     ack_out.send(next, t.sim_time_ns, published, 0)?;
                     last_sim_ns = t.sim_time_ns;

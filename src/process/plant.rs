@@ -202,8 +202,7 @@ impl PlantShell {
 
     /// Wakes the recorder when it alone holds the plant back (once per tick).
     fn poke_recorder_if_blocking(&mut self, blockers: &[ComponentId]) -> Result<(), RuntimeError> {
-        if blockers == [ComponentId::FlightRecorder] && self.recorder_poked_for != Some(self.next)
-        {
+        if blockers == [ComponentId::FlightRecorder] && self.recorder_poked_for != Some(self.next) {
             self.recorder.notify(wake_id::DATA)?;
             self.recorder_poked_for = Some(self.next);
         }
@@ -225,9 +224,7 @@ impl PlantShell {
             }
             let blockers: Vec<ComponentId> = ComponentId::ALL
                 .into_iter()
-                .filter(|c| {
-                    *c != ComponentId::SimPlant && self.barrier.handled(*c) < self.next
-                })
+                .filter(|c| *c != ComponentId::SimPlant && self.barrier.handled(*c) < self.next)
                 .collect();
             self.poke_recorder_if_blocking(&blockers)?;
         } else {
@@ -242,8 +239,7 @@ impl PlantShell {
         let t0 = *self.t0.get_or_insert_with(Instant::now);
         if let Some(reason) = self.end {
             let end_wall = *self.end_wall.get_or_insert_with(Instant::now);
-            if self.barrier.all_handled(self.next) || end_wall.elapsed() >= REALTIME_DRAIN_TIMEOUT
-            {
+            if self.barrier.all_handled(self.next) || end_wall.elapsed() >= REALTIME_DRAIN_TIMEOUT {
                 self.finish(reason)?;
                 return Ok(Flow::Done);
             }
@@ -308,10 +304,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
     if cleaned > 0 {
         eprintln!("sim-plant: removed {cleaned} dead node(s) of an earlier run");
     }
-    let others: Vec<ComponentId> = ComponentId::ALL
-        .into_iter()
-        .filter(|c| *c != me)
-        .collect();
+    let others: Vec<ComponentId> = ComponentId::ALL.into_iter().filter(|c| *c != me).collect();
     let mut shell = PlantShell {
         clock: cfg.clock,
         core,

@@ -132,10 +132,22 @@ impl Stage for Recorder {
             let time = ack.wall_time_ns;
             let w = &mut self.writer;
             let m = &mut self.missing;
-            Self::write_n(w, &mut self.truth, p[topic_index(topics::PLANT_TRUTH)], time, m)?;
+            Self::write_n(
+                w,
+                &mut self.truth,
+                p[topic_index(topics::PLANT_TRUTH)],
+                time,
+                m,
+            )?;
             Self::write_n(w, &mut self.nav, p[topic_index(topics::NAV_STATE)], time, m)?;
             Self::write_n(w, &mut self.air, p[topic_index(topics::AIR_DATA)], time, m)?;
-            Self::write_n(w, &mut self.energy, p[topic_index(topics::ENERGY_RATE)], time, m)?;
+            Self::write_n(
+                w,
+                &mut self.energy,
+                p[topic_index(topics::ENERGY_RATE)],
+                time,
+                m,
+            )?;
             Self::write_n(
                 w,
                 &mut self.estimate,

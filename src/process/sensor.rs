@@ -22,7 +22,11 @@ impl Stage for Sensor {
     }
 
     fn handle(&mut self, t: &TickIn, published: &mut [u32; 8]) -> Result<(), RuntimeError> {
-        let n = t.count(Self::ID.upstream(), ComponentId::SimPlant, topics::PLANT_TRUTH);
+        let n = t.count(
+            Self::ID.upstream(),
+            ComponentId::SimPlant,
+            topics::PLANT_TRUTH,
+        );
         let Some(truth) = take(&mut self.truth_in, n, t.tick)? else {
             return Err(RuntimeError::Protocol(format!(
                 "the plant published no truth for tick {}",

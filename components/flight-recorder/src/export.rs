@@ -142,8 +142,7 @@ impl<'de> Deserialize<'de> for Ordered {
             fn visit_f64<E>(self, v: f64) -> Result<Ordered, E> {
                 // serde_json's float formatting is the shortest that round-trips.
                 Ok(Ordered::Scalar(
-                    serde_json::Number::from_f64(v)
-                        .map_or_else(|| String::new(), |n| n.to_string()),
+                    serde_json::Number::from_f64(v).map_or_else(String::new, |n| n.to_string()),
                 ))
             }
             fn visit_str<E>(self, v: &str) -> Result<Ordered, E> {

@@ -103,7 +103,11 @@ fn main() {
             kind.name(),
             trust / n_all,
             100.0 * locked_n / n_all,
-            if locked_n > 0.0 { locked_err / locked_n } else { f64::NAN }
+            if locked_n > 0.0 {
+                locked_err / locked_n
+            } else {
+                f64::NAN
+            }
         );
     }
 }

@@ -6,5 +6,8 @@ fn main() {
     let kind = a.get(1).and_then(|s| s.parse().ok()).unwrap_or_default();
     let n = a.get(2).and_then(|s| s.parse().ok()).unwrap_or(600);
     let k = a.get(3).and_then(|s| s.parse().ok()).unwrap_or(1000);
-    println!("{}", updraft_thermal_rapf::bench::run(kind, n, k, 50).to_json());
+    println!(
+        "{}",
+        updraft_thermal_rapf::bench::run(kind, n, k, 50).to_json()
+    );
 }

@@ -202,7 +202,11 @@ fn finite_or(x: f64, fallback: f64) -> f64 {
 }
 
 fn positive_or(x: f64, fallback: f64) -> f64 {
-    if x.is_finite() && x > 0.0 { x } else { fallback }
+    if x.is_finite() && x > 0.0 {
+        x
+    } else {
+        fallback
+    }
 }
 
 /// `ln((1 − α) e^a + α e^b)`, exactly, without overflow.

@@ -32,8 +32,8 @@
 use std::f64::consts::PI;
 
 use updraft_interfaces::UpdraftModel as ScenarioModel;
-use updraft_models::updraft::{self, BELL_ZERO_RHO, REFERENCE_SHAPE, ThermalGains, UpdraftModel};
 use updraft_models::G_MPS2;
+use updraft_models::updraft::{self, BELL_ZERO_RHO, REFERENCE_SHAPE, ThermalGains, UpdraftModel};
 
 /// Beyond `r/r2 = 2` the downdraft ring is 0.
 const RING_END_RHO: f64 = 2.0;
@@ -103,7 +103,11 @@ fn row_index(s: f64) -> usize {
 /// `w = 0`; `ζ` clamped to 4; `w*` to `[0, 100]`); never NaN for finite inputs.
 #[inline(always)]
 pub fn reference_w_grad(r_m: f64, h_m: f64, zi_m: f64, wstar_mps: f64) -> WGrad {
-    let zi = if zi_m > 0.0 { zi_m.min(updraft::ZI_MAX_M) } else { 0.0 };
+    let zi = if zi_m > 0.0 {
+        zi_m.min(updraft::ZI_MAX_M)
+    } else {
+        0.0
+    };
     let (zeta_raw, below_zi) = if zi > 0.0 {
         (h_m / zi, h_m < zi)
     } else {
@@ -259,17 +263,9 @@ pub fn particle_observation(
             let g = reference_w_grad(r, a.h_m, zi_m, wstar_mps);
             // ∂w/∂x = ∂w/∂r · dx/r; the radial rate along the path is
             // ∂w/∂r · (dx ẋ + dy ẏ)/r; 0 at the centre, by symmetry.
-            let radial = if r > 0.0 {
-                g.dwdr_per_s / r
-            } else {
-                0.0
-            };
+            let radial = if r > 0.0 { g.dwdr_per_s / r } else { 0.0 };
             let grad = [radial * dx, radial * dy, g.dwdh_per_s];
-            (
-                expected_energy_rate_w(a, g.w_mps, grad),
-                g.r2_m,
-                g.wc_mps,
-            )
+            (expected_energy_rate_w(a, g.w_mps, grad), g.r2_m, g.wc_mps)
         }
         _ => {
             let (g, grad) = generic_w_grad(model, dx, dy, a.h_m, zi_m, wstar_mps);

@@ -18,9 +18,9 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use updraft_interfaces::{EnergyRate, Header, NavState};
+use updraft_models::G_MPS2;
 use updraft_models::field::{FieldNoise, ThermalField, ThermalState};
 use updraft_models::updraft::UpdraftModel;
-use updraft_models::G_MPS2;
 
 /// How the synthetic aircraft flies.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -58,6 +58,11 @@ fn updates_do_not_allocate() {
         if kind.is_adaptive() {
             assert!(injected > 0.0, "{kind}: injection must have run");
         }
-        assert_eq!(after - before, 0, "{kind}: {} allocations in {updates} updates", after - before);
+        assert_eq!(
+            after - before,
+            0,
+            "{kind}: {} allocations in {updates} updates",
+            after - before
+        );
     }
 }

@@ -371,10 +371,8 @@ pub fn timeseries_panels(d: &FlightData) -> Vec<Panel> {
     );
     trust.y_range = Some((-0.05, 1.05));
     panels.push(trust);
-    if !truth {
-        if let Some(p) = panels.first_mut() {
-            p.note = Some("no truth in this log (real flight): estimates only".to_string());
-        }
+    if let (false, Some(p)) = (truth, panels.first_mut()) {
+        p.note = Some("no truth in this log (real flight): estimates only".to_string());
     }
     panels
 }
@@ -428,8 +426,10 @@ mod tests {
 
     #[test]
     fn error_is_to_the_thermal_nearest_the_estimate() {
-        let mut t = PlantTruth::default();
-        t.thermal_count = 2;
+        let mut t = PlantTruth {
+            thermal_count: 2,
+            ..Default::default()
+        };
         t.thermals[0].x_m = 300.0;
         t.thermals[1].x_m = 30.0;
         t.thermals[1].y_m = 40.0;
