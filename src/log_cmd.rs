@@ -279,12 +279,10 @@ pub fn info_text(log: &FlightLog, file: &Path, full_scenario: bool) -> String {
         }
         line(format!("metadata    {name}: {} keys", m.len()));
     }
-    if full_scenario {
-        if let Some(t) = log.scenario_toml() {
-            line(String::new());
-            line("# recorded scenario".into());
-            line(t.trim_end().to_string());
-        }
+    if let (true, Some(t)) = (full_scenario, log.scenario_toml()) {
+        line(String::new());
+        line("# recorded scenario".into());
+        line(t.trim_end().to_string());
     }
     s
 }
@@ -492,5 +490,34 @@ mod tests {
         // Fake wall clock: 1 ms per 20 ms tick.
         assert_eq!(s.tick_interval.p50_ms, Some(1.0));
         assert!(info_text(&log, Path::new("x.mcap"), false).contains("thermal/estimate"));
+    }
+
+    #[test]
+    fn a_real_flight_without_truth_gives_estimates_only_and_says_so() {
+        let run = synthetic_run(30.0, 4);
+        let mut w = updraft_flight_recorder::FlightLogWriter::new(
+            std::io::Cursor::new(Vec::new()),
+            &updraft_flight_recorder::RunMetadata::default(),
+        )
+        .unwrap();
+        for n in &run.navs {
+            w.write(n, 0).unwrap();
+        }
+        for e in &run.estimates {
+            w.write(e, 0).unwrap();
+        }
+        w.finish().unwrap();
+        let log = FlightLog::from_bytes(&w.into_inner().unwrap().into_inner()).unwrap();
+        let s = log_summary(&log);
+        let j = s.to_json();
+        assert_eq!(j["truth_present"], false);
+        assert!(j["loc_err_m"]["mean"].is_null(), "{j}");
+        assert_eq!(j["estimates"], 150);
+        assert!((j["duration_s"].as_f64().unwrap() - 29.98).abs() < 1e-9);
+        let notes = j["notes"].to_string();
+        assert!(notes.contains("truth absent"), "{notes}");
+        // No scenario in the file: said, and the default is used.
+        assert!(notes.contains("no scenario"), "{notes}");
+        assert!(info_text(&log, Path::new("f.mcap"), false).contains("truth absent"));
     }
 }

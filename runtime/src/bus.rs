@@ -88,6 +88,17 @@ impl Bus {
     /// earlier run) left behind, so they never block this run. Returns the bus and the
     /// number of dead nodes cleaned up.
     pub fn open(bus: &str, me: &str) -> Result<(Self, u64), RuntimeError> {
+        Self::open_with(bus, me, true)
+    }
+
+    /// As [`Self::open`] without the dead-node cleanup: for a second node in the same
+    /// process (tests). iceoryx2 judges a node alive by a lock its process holds, so a
+    /// process sees its own other nodes as dead and would remove their ports.
+    pub fn open_sibling(bus: &str, me: &str) -> Result<Self, RuntimeError> {
+        Self::open_with(bus, me, false).map(|(b, _)| b)
+    }
+
+    fn open_with(bus: &str, me: &str, cleanup: bool) -> Result<(Self, u64), RuntimeError> {
         validate_bus(bus).map_err(RuntimeError::Config)?;
         // iceoryx2 warns that no config file was loaded (the defaults are what we
         // want); keep its log to errors unless IOX2_LOG_LEVEL says otherwise.
@@ -98,7 +109,11 @@ impl Bus {
             .name(&name)
             .create::<ipc::Service>()
             .map_err(|e| ipc_err("cannot create the iceoryx2 node", e))?;
-        let cleaned = node.try_cleanup_dead_nodes().cleanups;
+        let cleaned = if cleanup {
+            node.try_cleanup_dead_nodes().cleanups
+        } else {
+            0
+        };
         Ok((
             Self {
                 node,

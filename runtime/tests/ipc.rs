@@ -7,6 +7,8 @@ use std::thread;
 use updraft_interfaces::{PlantTruth, topics};
 use updraft_runtime::{Bus, ComponentId, EventLoop, Flow, topic_index, wake_id};
 
+// Every node here uses `Bus::open_sibling`: the tests share one process, and a
+// dead-node cleanup would take the other tests' nodes for dead (see its docs).
 fn unique_bus(tag: &str) -> String {
     format!("rt-{tag}-{}", std::process::id())
 }
@@ -19,14 +21,14 @@ fn five_hundred_ticks_arrive_in_order_with_their_acks() {
     let bus = unique_bus("order");
     // The consumer's ports must exist before the producer publishes (as in the
     // bench, where the plant waits for every ack publisher).
-    let (cbus, _) = Bus::open(&bus, "consumer").unwrap();
+    let cbus = Bus::open_sibling(&bus, "consumer").unwrap();
     let mut truth_in = cbus.subscriber::<PlantTruth>(topics::PLANT_TRUTH).unwrap();
     let mut acks_in = cbus.ack_subscriber(ComponentId::SimPlant).unwrap();
     let wake = cbus.wake_listener("consumer").unwrap();
 
     let pbus_name = bus.clone();
     let producer = thread::spawn(move || {
-        let (pbus, _) = Bus::open(&pbus_name, "producer").unwrap();
+        let pbus = Bus::open_sibling(&pbus_name, "producer").unwrap();
         let out = pbus.publisher::<PlantTruth>(topics::PLANT_TRUTH).unwrap();
         let mut ack = pbus.ack_publisher(ComponentId::SimPlant).unwrap();
         let waker = pbus.waker("consumer").unwrap();
@@ -74,10 +76,10 @@ fn five_hundred_ticks_arrive_in_order_with_their_acks() {
 #[test]
 fn an_ack_publisher_marks_its_process_connected() {
     let bus = unique_bus("ready");
-    let (a, _) = Bus::open(&bus, "a").unwrap();
+    let a = Bus::open_sibling(&bus, "a").unwrap();
     let watch = a.ack_subscriber(ComponentId::ThermalRapf).unwrap();
     assert!(!watch.is_connected());
-    let (b, _) = Bus::open(&bus, "b").unwrap();
+    let b = Bus::open_sibling(&bus, "b").unwrap();
     let ack = b.ack_publisher(ComponentId::ThermalRapf).unwrap();
     assert!(watch.is_connected());
     drop(ack);

@@ -266,12 +266,14 @@ impl FlightLog {
         &self.metadata
     }
 
-    /// The scenario TOML recorded by the run.
+    /// The scenario TOML recorded by the run (None if absent or empty).
     pub fn scenario_toml(&self) -> Option<&str> {
         self.metadata
             .get(METADATA_RUN)?
             .get(KEY_SCENARIO_TOML)
             .map(String::as_str)
+            // An empty text would parse as the default scenario: it means "none given".
+            .filter(|t| !t.trim().is_empty())
     }
 
     /// The recorded scenario, parsed and validated.

@@ -156,6 +156,26 @@ fn gaps_duplicates_and_non_finite_values_are_counted_in_the_file() {
 }
 
 #[test]
+fn a_particle_slice_is_recorded_without_copy_and_reads_back() {
+    let run = synthetic_run(3.0, 2);
+    let mut w = FlightLogWriter::new(Cursor::new(Vec::new()), &meta()).unwrap();
+    for c in &run.clouds {
+        let h = updraft_interfaces::ParticleCloudHeader {
+            header: c.header,
+            total_particles: c.total_particles,
+            count: c.particles.len() as u32,
+        };
+        assert_eq!(
+            w.write_particle_cloud(&h, &c.particles, 5).unwrap(),
+            WriteOutcome::Written(SeqVerdict::InOrder)
+        );
+    }
+    w.finish().unwrap();
+    let log = FlightLog::from_bytes(&w.into_inner().unwrap().into_inner()).unwrap();
+    assert!(same(&log.read_all::<ParticleCloud>().messages, &run.clouds));
+}
+
+#[test]
 fn a_log_without_truth_says_so() {
     let run = synthetic_run(12.0, 1);
     let mut w = FlightLogWriter::new(Cursor::new(Vec::new()), &meta()).unwrap();

@@ -102,6 +102,8 @@ fn row_index(s: f64) -> usize {
 /// pass. Same domain rules as `updraft_models::allen_reference` (`zi ≤ 0` or `h ≤ 0`:
 /// `w = 0`; `ζ` clamped to 4; `w*` to `[0, 100]`); never NaN for finite inputs.
 #[inline(always)]
+// max/min (not clamp) on purpose: it maps a NaN to the lower bound, as updraft_models.
+#[allow(clippy::manual_clamp)]
 pub fn reference_w_grad(r_m: f64, h_m: f64, zi_m: f64, wstar_mps: f64) -> WGrad {
     let zi = if zi_m > 0.0 {
         zi_m.min(updraft::ZI_MAX_M)

@@ -163,9 +163,9 @@ pub fn map_figure(d: &FlightData) -> MapPlot {
                 "aircraft track (nav)"
             },
             track.clone(),
-            RGBColor(110, 110, 110),
+            RGBColor(120, 120, 120),
         )
-        .with_width(1),
+        .with_width(2),
     );
     series.push(
         Series::line(
@@ -231,10 +231,32 @@ pub fn map_figure(d: &FlightData) -> MapPlot {
             ESTIMATE,
         ));
     }
+    // Frame the tracks, the circles and the last particle cloud: the first clouds are
+    // spread over the whole generation disc and would shrink the thermal to a dot.
+    let mut e_vals: Vec<f64> = Vec::new();
+    let mut n_vals: Vec<f64> = Vec::new();
+    for s in series
+        .iter()
+        .filter(|s| s.mark != Mark::Dots || s.name.starts_with("aircraft"))
+    {
+        e_vals.extend(s.points.iter().map(|p| p.0));
+        n_vals.extend(s.points.iter().map(|p| p.1));
+    }
+    if let Some(c) = d.clouds.last() {
+        e_vals.extend(c.particles.iter().map(|p| p.y_m));
+        n_vals.extend(c.particles.iter().map(|p| p.x_m));
+    }
+    for c in &circles {
+        e_vals.extend([c.0 - c.2, c.0 + c.2]);
+        n_vals.extend([c.1 - c.2, c.1 + c.2]);
+    }
+    let (e0, e1) = super::padded_range(e_vals.into_iter(), 0.12);
+    let (n0, n1) = super::padded_range(n_vals.into_iter(), 0.12);
     MapPlot {
         title: format!("Map: {}", d.title),
         series,
         circles,
+        focus: Some((e0, e1, n0, n1)),
         size_px: (1300, 1200),
     }
 }

@@ -191,6 +191,9 @@ pub struct MapPlot {
     pub series: Vec<Series>,
     /// Circles `(east_m, north_m, radius_m, label, colour)`, drawn dashed.
     pub circles: Vec<(f64, f64, f64, String, RGBColor)>,
+    /// The region to show `(east0, east1, north0, north1)`, m; everything when `None`.
+    /// Points outside it are clipped.
+    pub focus: Option<(f64, f64, f64, f64)>,
     pub size_px: (u32, u32),
 }
 
@@ -504,6 +507,21 @@ where
             }
         }
         if let Some(errs) = &s.y_err {
+            // Caps 1 % of the x range wide on each side.
+            let xr = chart.x_range();
+            let cap = (xr.end - xr.start).abs() * 0.006;
+            let caps: Vec<_> = s
+                .points
+                .iter()
+                .zip(errs)
+                .filter(|((x, y), e)| x.is_finite() && y.is_finite() && e.is_finite())
+                .flat_map(|(&(x, y), &e)| {
+                    [y - e.abs(), y + e.abs()].map(|yy| {
+                        PathElement::new(vec![(x - cap, yy), (x + cap, yy)], color.stroke_width(2))
+                    })
+                })
+                .collect();
+            chart.draw_series(caps).map_err(err)?;
             let bars: Vec<_> = s
                 .points
                 .iter()
@@ -678,8 +696,12 @@ where
         .iter()
         .flat_map(|s| s.points.iter().map(|p| p.1))
         .chain(map.circles.iter().flat_map(|c| [c.1 - c.2, c.1 + c.2]));
-    let (mut e0, mut e1) = padded_range(e_vals, 0.05);
-    let (mut n0, mut n1) = padded_range(n_vals, 0.05);
+    let ((mut e0, mut e1), (mut n0, mut n1)) = match map.focus {
+        Some((a, b, c, d)) if a < b && c < d && [a, b, c, d].iter().all(|v| v.is_finite()) => {
+            ((a, b), (c, d))
+        }
+        _ => (padded_range(e_vals, 0.05), padded_range(n_vals, 0.05)),
+    };
     // Equal scale: widen the narrower axis to the plotting area's aspect ratio.
     let (w, h) = root.dim_in_pixel();
     let pw = w.saturating_sub(label_y_px + 2 * margin_px).max(1) as f64;
@@ -715,7 +737,27 @@ where
         .bold_line_style(BLACK.mix(0.12))
         .draw()
         .map_err(err)?;
-    draw_series(&mut chart, &map.series, split)?;
+    let inside = |p: &(f64, f64)| p.0 >= e0 && p.0 <= e1 && p.1 >= n0 && p.1 <= n1;
+    let clipped: Vec<Series> = map
+        .series
+        .iter()
+        .map(|s| match s.mark {
+            // Dots outside are dropped; a line leaving the frame is broken there.
+            Mark::Dots => Series {
+                points: s.points.iter().copied().filter(inside).collect(),
+                ..s.clone()
+            },
+            _ => Series {
+                points: s
+                    .points
+                    .iter()
+                    .map(|p| if inside(p) { *p } else { (f64::NAN, f64::NAN) })
+                    .collect(),
+                ..s.clone()
+            },
+        })
+        .collect();
+    draw_series(&mut chart, &clipped, split)?;
     for (ce, cn, r, label, color) in &map.circles {
         if !(ce.is_finite() && cn.is_finite() && r.is_finite() && *r > 0.0) {
             continue;
