@@ -27,11 +27,13 @@ fn five_hundred_ticks_arrive_in_order_with_their_acks() {
     let wake = cbus.wake_listener("consumer").unwrap();
 
     let pbus_name = bus.clone();
+    let (tx, rx) = std::sync::mpsc::channel();
     let producer = thread::spawn(move || {
         let pbus = Bus::open_sibling(&pbus_name, "producer").unwrap();
         let out = pbus.publisher::<PlantTruth>(topics::PLANT_TRUTH).unwrap();
         let mut ack = pbus.ack_publisher(ComponentId::SimPlant).unwrap();
         let waker = pbus.waker("consumer").unwrap();
+        tx.send(()).unwrap();
         for k in 0..N {
             let mut t = PlantTruth::default();
             t.header.tick = k;
@@ -47,6 +49,7 @@ fn five_hundred_ticks_arrive_in_order_with_their_acks() {
         }
     });
 
+    rx.recv().unwrap();
     let mut seen = 0u64;
     let mut wakeups = 0u64;
     let ev = EventLoop::new(wake);
