@@ -505,22 +505,25 @@ pub struct CellSummary {
 
 /// The verdict, in the paper's words, from the cell's figures:
 /// `good` — locked in ≥ 90 % of the runs with a mean error under 30 m;
-/// `wrong` — in more than 10 % of the high-trust estimates the error exceeds r2, or
-/// locked in under 50 % of the runs (it settles on a wrong solution or none);
+/// `wrong` — a mean error over [`WRONG_ERROR_M`], more than 10 % of the high-trust
+/// estimates outside the true r2, or no estimate at all (it settles on a wrong
+/// solution, confidently, or none);
 /// `unstable` — otherwise (it finds the thermal but does not hold it).
 fn verdict(
     lock_rate: f64,
     loc_err_mean_m: Option<f64>,
     wrong_lock_rate: Option<f64>,
 ) -> &'static str {
-    if lock_rate >= 0.9 && loc_err_mean_m.is_some_and(|e| e < 30.0) {
-        "good"
-    } else if wrong_lock_rate.is_some_and(|w| w > 0.1) || lock_rate < 0.5 {
-        "wrong"
-    } else {
-        "unstable"
+    match loc_err_mean_m {
+        Some(e) if lock_rate >= 0.9 && e < 30.0 => "good",
+        Some(e) if e <= WRONG_ERROR_M && wrong_lock_rate.is_none_or(|w| w <= 0.1) => "unstable",
+        _ => "wrong",
     }
 }
+
+/// A mean error beyond this (about the outer radius of the default thermal) is a
+/// wrong solution, m.
+pub const WRONG_ERROR_M: f64 = 60.0;
 
 pub fn aggregate(rows: &[RunRow]) -> Vec<CellSummary> {
     let mut cells: Vec<(String, String, u32)> = Vec::new();
@@ -991,7 +994,7 @@ mod tests {
         assert_eq!(cells.len(), 2);
         assert_eq!(cells[0].lock_rate, 0.5);
         assert!((cells[0].wrong_lock_rate.unwrap() - 2.0 / 160.0).abs() < 1e-12);
-        assert_eq!(cells[0].verdict, "unstable");
+        assert_eq!(cells[0].verdict, "unstable"); // mean 27.5 m, half the runs locked
         assert_eq!(cells[1].loc_err_mean_m, None);
         assert_eq!(cells[1].verdict, "wrong");
     }

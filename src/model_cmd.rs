@@ -68,7 +68,9 @@ pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) 
                 }
             }
             None => {
-                return Err("empty input: expected a CSV header with zi_m,wstar_mps,h_m,r_m".into());
+                return Err(
+                    "empty input: expected a CSV header with zi_m,wstar_mps,h_m,r_m".into(),
+                );
             }
         }
     };

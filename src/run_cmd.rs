@@ -16,6 +16,8 @@ use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use clap::Args;
+
+use crate::component_cmd::EXIT_STOPPED;
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::{
     AirData, EnergyRate, GuidanceCommand, NavState, PlantTruth, Scenario, ThermalEstimate,
@@ -423,7 +425,7 @@ fn supervise(
             && !s.success()
             && !interrupted
             && failures.iter().all(|f| !f.starts_with(id.name()))
-            && !stopping_since.is_some_and(|_| s.code() == Some(3))
+            && !(stopping_since.is_some() && s.code() == Some(i32::from(EXIT_STOPPED)))
         {
             failures.push(format!("{id} failed: {}", describe(s)));
         }

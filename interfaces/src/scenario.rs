@@ -221,6 +221,12 @@ pub struct ThermalFieldConfig {
     pub region_size_m: f64,
     /// Apply Allen's environmental sink (keeps the regional net flux near zero).
     pub sink: bool,
+    /// Horizontal wind north, m/s: the air mass moves with it (the aircraft's ground
+    /// track drifts; the thermals' own drift is set per thermal — real thermals drift
+    /// with the wind, so the default thermal drifts at the default wind).
+    pub wind_north_mps: f64,
+    /// Horizontal wind east, m/s.
+    pub wind_east_mps: f64,
     /// Number of thermals N in the region for the sink (0: the number listed).
     pub sink_thermal_count: u32,
     /// Random walk of the drift velocity (direction and speed noise), m/s per √s.
@@ -243,6 +249,8 @@ impl Default for ThermalFieldConfig {
             truth_model: UpdraftModel::AllenReference,
             region_size_m: 4000.0,
             sink: true,
+            wind_north_mps: 0.8,
+            wind_east_mps: 0.4,
             sink_thermal_count: 0,
             drift_noise_mps_per_sqrt_s: 0.02,
             zi_walk_m_per_sqrt_s: 0.5,
@@ -430,6 +438,21 @@ impl std::str::FromStr for FilterKind {
     }
 }
 
+/// What the observation noise `σ = K1 |·| + K2` of the likelihood scales with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum NoiseScale {
+    /// MODEL.md's reading: `σ = K1 |h| + K2` with `h` each particle's own prediction.
+    /// The `1/σ` factor and the `ν²` term then favour hypotheses that predict a weaker
+    /// signal (the likelihood peaks at `h ≈ z − K1 σ`), a bias that grows with K1.
+    Prediction,
+    /// `σ = K1 |z| + K2` with `z` the measurement: the same σ for every particle, so
+    /// the weights carry no bias towards weak predictions. A deliberate departure from
+    /// MODEL.md's reading (the paper's `N(0, K1·h + K2)` does not say which `h`).
+    #[default]
+    Measurement,
+}
+
 /// The estimator and every tunable of MODEL.md.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -456,16 +479,22 @@ pub struct FilterConfig {
     pub zi_sigma_m: f64,
     /// w* change per update δw* (σ), m/s.
     pub wstar_sigma_mps: f64,
-    /// Observation noise σ = K1 |h| + K2: the relative part K1. Default 0.2 (the
-    /// paper's 0.5 is kept as a scenario value): with σ depending on the particle's
-    /// own prediction h, the likelihood peaks at `h ≈ z − K1 σ`, not at `h = z`, so a
-    /// large K1 favours hypotheses that under-predict (a weaker or farther thermal):
-    /// ≈ 17 W of bias in the core at K1 = 0.5, ≈ 2.4 W at 0.2. On the estimator's
-    /// synthetic random-pass stream (RAPF, 600 particles) K1 = 0.5 gives 6.9 m RMS
-    /// localisation and 11 W strength error, 0.2 gives 4.7 m and 3.7 W.
+    /// Observation noise σ = K1 |·| + K2 (see `noise_scale`): the relative part K1.
+    /// Default 0.1 (the paper's 0.5 is kept as a scenario value). RAPF, 600
+    /// particles, the estimator's synthetic stream, 20 seeds × 600 s (`cargo run
+    /// --release -p updraft-thermal-rapf --example accuracy -- 600 20 600 passes
+    /// noise_scale=… k1=…`), RMS localisation / strength error after 120 s:
+    /// measurement-scaled 0.1: 4.4 m / 2.3 W (circle: 40.5 m / 7.4 W); 0.05: 5.1 m /
+    /// 2.2 W; 0.2: 5.6 m / 2.6 W; 0.5: 14.5 m / 3.7 W (σ ≈ 35 W in the core: the core
+    /// carries almost no position information); 0 (σ = K2): 11.7 m / 3.4 W.
+    /// Prediction-scaled 0.1: 4.5 m / 2.3 W; 0.2: 4.8 m / 3.3 W (circle 49.5 m / 11.6
+    /// W); 0.5: 7.3 m / 9.7 W (the bias towards weak predictions).
     pub k1: f64,
     /// Observation noise σ = K1 |h| + K2: the constant part K2, W.
     pub k2_w: f64,
+    /// What σ scales with: `measurement` (`σ = K1 |z| + K2`, unbiased, the default) or
+    /// `prediction` (`σ = K1 |h| + K2` per particle, MODEL.md's reading).
+    pub noise_scale: NoiseScale,
     /// Radius of the disc around the aircraft in which particles are generated, m.
     pub generation_radius_m: f64,
     /// Mean of the zi Gamma prior, m.
@@ -493,8 +522,9 @@ impl Default for FilterConfig {
             drift_sigma_mps: 0.02,
             zi_sigma_m: 5.0,
             wstar_sigma_mps: 0.01,
-            k1: 0.2,
+            k1: 0.1,
             k2_w: 2.0,
+            noise_scale: NoiseScale::Measurement,
             generation_radius_m: 300.0,
             zi_mean_m: 1401.0,
             zi_gamma_shape: 8.0,
@@ -749,6 +779,14 @@ impl Scenario {
 
         let f = &self.thermal_field;
         c.within("thermal_field.region_size_m", f.region_size_m, 200.0, 1.0e6);
+        c.finite("thermal_field.wind_north_mps", f.wind_north_mps);
+        c.finite("thermal_field.wind_east_mps", f.wind_east_mps);
+        let wind = f.wind_north_mps.hypot(f.wind_east_mps);
+        if wind > 12.87 {
+            c.fail(format!(
+                "thermal_field wind speed (wind_north_mps, wind_east_mps) must be <= 12.87 m/s (above it thermals are disrupted), got {wind:.2}"
+            ));
+        }
         c.ge(
             "thermal_field.drift_noise_mps_per_sqrt_s",
             f.drift_noise_mps_per_sqrt_s,

@@ -92,7 +92,7 @@ pub const SHAPE_R1R2: [f64; 7] = [0.14, 0.25, 0.36, 0.47, 0.58, 0.69, 0.80];
 
 /// Row boundaries: midpoints between consecutive [`SHAPE_R1R2`] values, computed as the
 /// reference does (`0.5 * (a + b)`); a ratio equal to a boundary takes the upper row.
-const ROW_BOUNDS: [f64; 6] = [
+pub const ROW_BOUNDS: [f64; 6] = [
     0.5 * (0.14 + 0.25),
     0.5 * (0.25 + 0.36),
     0.5 * (0.36 + 0.47),

@@ -85,7 +85,10 @@ pub struct Climb {
     pub propulsion_energy_j: Option<f64>,
 }
 
-/// Message accounting (filled by the recorder path; in-process nothing is lost).
+/// Message accounting. [`summarize`] counts the messages it was given; the callers
+/// that know every topic overwrite it: `RunRecord::summary` (in-process, nothing is
+/// lost), `updraft log summary` and `updraft run` (every message in the MCAP file, and
+/// the recorder's loss count).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Messages {
     pub recorded: u64,

@@ -83,16 +83,26 @@ impl ComponentId {
         }
     }
 
-    /// Components to wake after this one has handled a batch of ticks: those that wait
-    /// for it, and the plant where this one closes the loop (guidance). The recorder is
-    /// woken by the plant only (every few ticks, see `lockstep`), so that it batches;
-    /// it wakes the plant back.
+    /// Whether this component transitively waits for `other` (or is it).
+    pub fn depends_on(self, other: ComponentId) -> bool {
+        self == other || self.upstream().iter().any(|u| u.depends_on(other))
+    }
+
+    /// Components to wake after this one has handled a batch of ticks: those for which
+    /// it is the last upstream to finish a tick (it depends on all their other
+    /// upstreams, so when it has handled tick `t` they have too). Waking the others
+    /// would be a wasted wake-up: they would find the tick still incomplete. Guidance
+    /// closes the loop (it wakes the plant); the recorder is woken by the plant every
+    /// few ticks (so that it batches, see `lockstep`) and wakes the plant back.
     pub fn downstream(self) -> Vec<ComponentId> {
         let mut v: Vec<ComponentId> = Self::ALL
             .into_iter()
-            .filter(|c| *c != Self::FlightRecorder && c.upstream().contains(&self))
+            .filter(|d| {
+                *d != Self::FlightRecorder
+                    && d.upstream().contains(&self)
+                    && d.upstream().iter().all(|u| self.depends_on(*u))
+            })
             .collect();
-        // Guidance closes the loop; the recorder's acks release the plant's window.
         if matches!(self, Self::SoaringGuidance | Self::FlightRecorder) {
             v.push(Self::SimPlant);
         }
@@ -138,11 +148,10 @@ mod tests {
     #[test]
     fn graph_is_the_pipeline_order() {
         use ComponentId::*;
-        assert_eq!(SimPlant.downstream(), vec![SensorBridge, SoaringGuidance]);
-        assert_eq!(
-            SensorBridge.downstream(),
-            vec![EnergyEstimator, ThermalRapf, SoaringGuidance]
-        );
+        // One wake-up per hop of the chain, none wasted.
+        assert_eq!(SimPlant.downstream(), vec![SensorBridge]);
+        assert_eq!(SensorBridge.downstream(), vec![EnergyEstimator]);
+        assert_eq!(EnergyEstimator.downstream(), vec![ThermalRapf]);
         assert_eq!(ThermalRapf.downstream(), vec![SoaringGuidance]);
         // Guidance closes the loop: it wakes the plant.
         assert_eq!(SoaringGuidance.downstream(), vec![SimPlant]);

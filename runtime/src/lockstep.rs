@@ -251,8 +251,10 @@ mod tests {
             s => panic!("{s:?}"),
         }
         assert_eq!(g.take(1), GateState::Waiting);
-        let mut f = TickAck::default();
-        f.flags = ack_flags::FINAL;
+        let f = TickAck {
+            flags: ack_flags::FINAL,
+            ..Default::default()
+        };
         g.push(SimPlant, f);
         assert_eq!(g.take(1), GateState::Finished);
     }

@@ -27,13 +27,15 @@ fn five_hundred_ticks_arrive_in_order_with_their_acks() {
     let wake = cbus.wake_listener("consumer").unwrap();
 
     let pbus_name = bus.clone();
-    let (tx, rx) = std::sync::mpsc::channel();
+    // iceoryx2 delivers a publisher's samples to a subscriber that connected while the
+    // publisher lived: keep the producer's ports until the consumer is done (in the
+    // bench, every process stays until the plant's final ack).
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
     let producer = thread::spawn(move || {
         let pbus = Bus::open_sibling(&pbus_name, "producer").unwrap();
         let out = pbus.publisher::<PlantTruth>(topics::PLANT_TRUTH).unwrap();
         let mut ack = pbus.ack_publisher(ComponentId::SimPlant).unwrap();
         let waker = pbus.waker("consumer").unwrap();
-        tx.send(()).unwrap();
         for k in 0..N {
             let mut t = PlantTruth::default();
             t.header.tick = k;
@@ -47,9 +49,10 @@ fn five_hundred_ticks_arrive_in_order_with_their_acks() {
                 waker.notify(wake_id::DATA).unwrap();
             }
         }
+        waker.notify(wake_id::DATA).unwrap();
+        let _ = done_rx.recv();
     });
 
-    rx.recv().unwrap();
     let mut seen = 0u64;
     let mut wakeups = 0u64;
     let ev = EventLoop::new(wake);
@@ -70,6 +73,7 @@ fn five_hundred_ticks_arrive_in_order_with_their_acks() {
         Ok(if seen == N { Flow::Done } else { Flow::Wait })
     })
     .unwrap();
+    done_tx.send(()).unwrap();
     producer.join().unwrap();
     assert_eq!(seen, N);
     // Woken per batch, not per message (plus the start call).

@@ -90,6 +90,11 @@ pub trait Stage {
     fn handle(&mut self, t: &TickIn, published: &mut [u32; 8]) -> Result<(), RuntimeError>;
     /// Inputs the core rejected so far.
     fn rejected_inputs(&self) -> u64;
+    /// Called with each Health message this process publishes (the recorder records
+    /// its own here, in tick order).
+    fn own_health(&mut self, _h: &Health) -> Result<(), RuntimeError> {
+        Ok(())
+    }
 }
 
 /// Takes `count` messages from a port's queue, or names what is missing.
@@ -186,9 +191,10 @@ impl Shell {
         sim_time_ns: u64,
         st: u32,
         published: &mut [u32; 8],
-    ) -> Result<(), RuntimeError> {
+    ) -> Result<Health, RuntimeError> {
         let h = self.health.report(tick, sim_time_ns, st, &self.counters);
-        self.health_out.send(&h, published)
+        self.health_out.send(&h, published)?;
+        Ok(h)
     }
 }
 
@@ -215,12 +221,13 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
                     shell.counters.rejected_inputs = stage.rejected_inputs();
                     shell.counters.missing_inputs = shell.gate.skipped_ticks();
                     if shell.health.due(next) {
-                        shell.publish_health(
+                        let h = shell.publish_health(
                             next,
                             t.sim_time_ns,
                             state::RUNNING,
                             &mut published,
                         )?;
+                        stage.own_health(&h)?;
                     }
                     ack_out.send(next, t.sim_time_ns, published, 0)?;
                     last_sim_ns = t.sim_time_ns;
@@ -243,7 +250,9 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
         other => {
             // Best effort: say so on the bus; the run is over anyway.
             let mut p = [0u32; 8];
-            let _ = shell.publish_health(next, last_sim_ns, state::STOPPING, &mut p);
+            if let Ok(h) = shell.publish_health(next, last_sim_ns, state::STOPPING, &mut p) {
+                let _ = stage.own_health(&h);
+            }
             Ok(Ending::Stopped(other))
         }
     }

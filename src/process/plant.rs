@@ -32,6 +32,10 @@ use super::{Ending, ProcessConfig};
 /// Realtime: a tick is on time if it started less than this late.
 pub const ON_TIME_TOLERANCE: Duration = Duration::from_millis(1);
 
+/// Realtime: the last stretch before a tick is slept precisely rather than waited on
+/// the WaitSet (whose timeouts are whole milliseconds, rounded up).
+pub const PRECISE_WAIT: Duration = Duration::from_millis(2);
+
 /// Realtime: how long the plant waits after its last tick for the others to finish.
 pub const REALTIME_DRAIN_TIMEOUT: Duration = Duration::from_secs(5);
 
@@ -247,7 +251,14 @@ impl PlantShell {
             return Ok(Flow::WaitUntil(end_wall + REALTIME_DRAIN_TIMEOUT));
         }
         let due = t0 + dt.mul_f64(self.next as f64);
-        let now = Instant::now();
+        let mut now = Instant::now();
+        if now < due && due - now <= PRECISE_WAIT {
+            // iceoryx2's WaitSet waits in whole milliseconds (epoll), rounded up; the
+            // last stretch before a tick is a precise sleep (nanosleep) instead, so
+            // ticks start on time. This is the clock itself, not a polling loop.
+            std::thread::sleep(due - now);
+            now = Instant::now();
+        }
         if now >= due {
             let lateness = now - due;
             let inputs_in = self.next < self.latency_ticks || {
@@ -264,7 +275,11 @@ impl PlantShell {
                 return self.step_realtime();
             }
         }
-        Ok(Flow::WaitUntil(t0 + dt.mul_f64(self.next as f64)))
+        // Wake (on the WaitSet) a little before the next tick, then sleep precisely.
+        let next_due = t0 + dt.mul_f64(self.next as f64);
+        Ok(Flow::WaitUntil(
+            next_due.checked_sub(PRECISE_WAIT).unwrap_or(next_due),
+        ))
     }
 
     fn step(&mut self, wakeup: Wakeup) -> Result<Flow, RuntimeError> {

@@ -64,23 +64,12 @@ impl Recorder {
         Ok(())
     }
 
-    fn write_own_health(&mut self) -> Result<(), RuntimeError> {
-        // Its own Health comes back through its subscriber: record it as it arrives.
-        let q = self.health.queue();
-        let mut own = Vec::new();
-        q.retain(|h| {
-            if h.component == component_code::FLIGHT_RECORDER {
-                own.push(*h);
-                false
-            } else {
-                true
-            }
-        });
-        let now = wall_time_ns();
-        for h in own {
-            self.writer.write(&h, now).map_err(werr)?;
-        }
-        Ok(())
+    fn drop_own_health(&mut self) {
+        // Its own Health comes back through its subscriber; it is recorded where it
+        // is made ([`Stage::own_health`]), so the file order is deterministic.
+        self.health
+            .queue()
+            .retain(|h| h.component != component_code::FLIGHT_RECORDER);
     }
 
     /// Writes whatever is still queued (a run stopped mid-tick), in topic order.
@@ -123,7 +112,8 @@ impl Stage for Recorder {
         self.cloud.drain()?;
         self.command.drain()?;
         self.health.drain()?;
-        self.write_own_health()
+        self.drop_own_health();
+        Ok(())
     }
 
     fn handle(&mut self, t: &TickIn, _published: &mut [u32; 8]) -> Result<(), RuntimeError> {
@@ -188,6 +178,11 @@ impl Stage for Recorder {
 
     fn rejected_inputs(&self) -> u64 {
         self.missing
+    }
+
+    fn own_health(&mut self, h: &Health) -> Result<(), RuntimeError> {
+        self.writer.write(h, wall_time_ns()).map_err(werr)?;
+        Ok(())
     }
 }
 

@@ -19,8 +19,9 @@
 //!
 //! The `ẇ` term is the air mass's acceleration `−dW/dt` projected on the air velocity
 //! (`ẇ = ∂w/∂x (ẋ − u_T) + ∂w/∂y (ẏ − v_T) + ∂w/∂h ḣ`, with the nearest thermal's
-//! drift `u_T, v_T`); it gives the small first term of MODEL.md's `h`. There is no
-//! horizontal wind (the scenario defines none; the thermals drift on their own).
+//! drift `u_T, v_T`); it gives the small first term of MODEL.md's `h`. A constant
+//! horizontal wind (`thermal_field.wind_*_mps`) adds to the ground velocity `ẋ, ẏ`;
+//! the thermals drift at their own velocity (by default the wind's).
 //!
 //! Low-level loops (an autopilot, first-order):
 //! - bank `φ → φcmd` (clamped to `max_bank_deg`) with `bank_tau_s`;
@@ -133,6 +134,8 @@ pub struct Plant {
     dt_s: f64,
     plant_hz: f64,
     field: ThermalField,
+    /// Constant horizontal wind, north/east, m/s.
+    wind_ne_mps: [f64; 2],
     rng: Pcg64Mcg,
     state: AircraftState,
     derived: Derived,
@@ -249,6 +252,7 @@ impl Plant {
             dt_s: scenario.plant_dt_s(),
             plant_hz: scenario.clock.plant_hz,
             field,
+            wind_ne_mps: [f.wind_north_mps, f.wind_east_mps],
             rng: Pcg64Mcg::seed_from_u64(seed),
             state,
             derived: Derived::default(),
@@ -312,7 +316,11 @@ impl Plant {
         let (sg, cg) = s.gamma_rad.sin_cos();
         let (sp, cp) = s.psi_rad.sin_cos();
         let va = s.va_mps;
-        let vel = [va * cp * cg, va * sp * cg, -va * sg - w];
+        let vel = [
+            va * cp * cg + self.wind_ne_mps[0],
+            va * sp * cg + self.wind_ne_mps[1],
+            -va * sg - w,
+        ];
         let (ut, vt) = self
             .field
             .thermals
@@ -484,7 +492,7 @@ impl Plant {
             drag_n: d.drag_n,
             mass_kg: m,
             total_energy_j: total_energy_j(m, s.pos_ned_m[2], s.va_mps),
-            wind_ned_mps: [0.0, 0.0, -d.w_mps],
+            wind_ned_mps: [self.wind_ne_mps[0], self.wind_ne_mps[1], -d.w_mps],
             updraft_gradient_per_s: d.grad,
             expected_energy_rate_w: expected_air_energy_rate_w(
                 m,

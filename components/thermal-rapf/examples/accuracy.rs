@@ -5,7 +5,7 @@
 //! localisation error and of the strength error (W) over the steady-state window
 //! (after 120 s), the mean trust, and the error when locked.
 
-use updraft_interfaces::{FilterConfig, FilterKind, streams};
+use updraft_interfaces::{FilterConfig, FilterKind, NoiseScale, streams};
 use updraft_models::G_MPS2;
 use updraft_thermal_rapf::ThermalFilter;
 use updraft_thermal_rapf::synthetic::{SyntheticConfig, SyntheticStream};
@@ -17,17 +17,31 @@ fn main() {
     let seconds: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(600.0);
     let circle = args.get(4).map(|s| s == "circle").unwrap_or(false);
     // Optional overrides `key=value` of k1, k2_w, regularization_gain, alpha_slow,
-    // alpha_fast after the positional arguments.
+    // alpha_fast, drift_sigma_mps, zi_sigma_m, wstar_sigma_mps, and
+    // `noise_scale=prediction|measurement`, after the positional arguments.
+    let noise_scale = args
+        .iter()
+        .skip(5)
+        .find_map(|a| match a.as_str() {
+            "noise_scale=prediction" => Some(NoiseScale::Prediction),
+            "noise_scale=measurement" => Some(NoiseScale::Measurement),
+            _ => None,
+        })
+        .unwrap_or_default();
     let overrides: Vec<(String, f64)> = args
         .iter()
         .skip(5)
+        .filter(|a| !a.starts_with("noise_scale="))
         .filter_map(|a| {
             let (k, v) = a.split_once('=')?;
             Some((k.to_string(), v.parse().ok()?))
         })
         .collect();
     let steady_s = 120.0;
-    println!("particles {particles}, {seeds} seeds, {seconds} s, steady state after {steady_s} s");
+    println!(
+        "particles {particles}, {seeds} seeds, {seconds} s, steady state after {steady_s} s, noise scale {noise_scale:?}, overrides {:?}",
+        &args[5.min(args.len())..]
+    );
     for kind in FilterKind::ALL {
         let (mut loc, mut stren, mut trust, mut locked_err, mut locked_n, mut n_all) =
             (vec![], vec![], 0.0, 0.0, 0.0, 0.0);
@@ -45,6 +59,7 @@ fn main() {
             let mut cfg = FilterConfig {
                 kind,
                 particles,
+                noise_scale,
                 ..FilterConfig::default()
             };
             for (k, v) in &overrides {

@@ -7,9 +7,10 @@
 //!    (one `EnergyRate` + `NavState` per plant tick) is added to a block; at the update
 //!    the block's mean Ėa is weighed against the observation model evaluated at the
 //!    block's mean aircraft position, height and velocity, with the *unreduced* noise
-//!    `σ = K1 |h| + K2`. Why: (a) averaging removes the white part of the sensor noise
-//!    (at 50 Hz / 5 Hz, √10 less); (b) `σ` is dominated by model error (`K1 = 0.5` is 50
-//!    % of the signal, `K2` covers the unmodelled strength gain and sink), which is
+//!    `σ = K1 |z| + K2` (`filter.noise_scale`, below). Why: (a) averaging removes the
+//!    white part of the sensor noise (at 50 Hz / 5 Hz, √10 less); (b) `σ` is dominated
+//!    by model error (`K1` is a fraction of the signal, `K2` covers the unmodelled
+//!    strength gain and sink), which is
 //!    correlated over a 0.2 s block, so multiplying the 10 likelihoods (or dividing `σ`
 //!    by √10) would count the same error ten times, make the filter overconfident and
 //!    collapse the cloud onto wrong hypotheses; (c) it costs one model evaluation per
@@ -17,28 +18,46 @@
 //!    m, where `h` is linear to ≪ 0.1 W. The thermal's motion within the block (≤ 0.1 s
 //!    × 6 m/s) is neglected, and the update time is that of the triggering measurement.
 //! 2. **Propagate** (skipped at the first update): `xT += uT Δt`, `yT += vT Δt`;
-//!    `[uT, vT] += n · d` with `n ~ N(0, δdrift² Δt/T)` and `d` a uniformly random unit
-//!    vector (`T` = the update period: `δ` is per update, scaled if updates were
-//!    skipped), speed capped at 6 m/s by scaling; `zi += N(0, δzi² Δt/T)`,
-//!    `w* += N(0, δw*² Δt/T)`, both kept above [`ZI_FLOOR_M`], [`WSTAR_FLOOR_MPS`] by
-//!    reflection.
+//!    `[uT, vT] += ε`, `ε ~ N(0, (δdrift²/2) (Δt/T) I₂)` (`T` = the update period: `δ` is
+//!    per update, scaled if updates were skipped), speed capped at 6 m/s by scaling;
+//!    `zi += N(0, δzi² Δt/T)`, `w* += N(0, δw*² Δt/T)`, both kept above [`ZI_FLOOR_M`],
+//!    [`WSTAR_FLOOR_MPS`] by reflection. **Change of noise model** (for speed): MODEL.md's
+//!    drift noise is `|ε| ~ N(0, δdrift²)` along a uniformly random direction; this
+//!    isotropic Gaussian has the same covariance `δdrift²/2 · I₂` (a Rayleigh instead of
+//!    a half-normal magnitude) and costs two normals instead of three plus a square root.
+//!    For RPF/RAPF the drift noise is **fused** into this update's regularization jitter
+//!    (step 6: one 6-D draw with covariance `h² S + diag(0, 0, q, q, 0, 0)`); that is
+//!    exact in law because the drift noise of this update does not enter this update's
+//!    weights (`xT`, `yT` advance with the old drift), and copies of a resampled particle
+//!    now get independent drift noise.
 //! 3. **Weigh**: Gaussian likelihood of the block Ėa given each particle (see
 //!    [`crate::observation`], gradient term included), normalised without a per-particle
-//!    logarithm ([`crate::resample::normalise`]).
+//!    logarithm ([`crate::resample::normalise_exp`]; likelihoods below 1e-30 of the best
+//!    are set to 0, see [`crate::resample::LOG_WEIGHT_FLOOR`]). **Noise scale**
+//!    (`filter.noise_scale`): `measurement` (default) takes `σ = K1 |z| + K2` from the
+//!    measurement, the same for every particle, so the weights have no bias towards
+//!    weak predictions; `prediction` is MODEL.md's reading, `σ = K1 |h| + K2` from each
+//!    particle's own prediction, whose `1/σ` factor and `ν²` term favour hypotheses
+//!    predicting a weaker signal (the likelihood peaks at `h ≈ z − K1 σ`). The
+//!    measurement form is a deliberate choice against MODEL.md's reading; with it the
+//!    best `K1` is 0.1 (figures in `FilterConfig::k1`); the paper's 0.5 makes `σ` ≈ 35
+//!    W in the core, which then carries almost no position information.
 //! 4. **Estimate** from the weighted set (before resampling, the lower-variance
 //!    choice): mean and covariance of the 6 states, posterior means of `r2`, `wc` and
 //!    the predicted Ėa, effective sample size, trust.
 //! 5. **Resample** (low variance), every update, as in the paper.
 //! 6. RPF/RAPF: **regularize** with `h = G · hopt` and the Cholesky factor of the
-//!    covariance of step 4 ([`crate::regularize`]); drift speed, `zi`, `w*` are then
-//!    kept in range as in step 2.
+//!    covariance of step 4 ([`crate::regularize`]), fused with the drift noise (step
+//!    2, [`crate::regularize::fused_factor`]); drift speed, `zi`, `w*` are then kept in
+//!    range as in step 2. The normals come in bulk from [`crate::gauss`].
 //! 7. APF/RAPF: **inject**: each particle is replaced by a newly generated one with
-//!    probability `max(0, 1 − w_fast / w_slow)`, where `w_slow`, `w_fast` are the
+//!    probability `max(0, 1 − w_fast / w_slow)` (independently; drawn as geometric gaps
+//!    between replaced particles, the same law at `N p + 1` draws), where `w_slow`, `w_fast` are the
 //!    slow and fast exponential averages of the mean likelihood (Thrun et al. §8.3.5),
 //!    kept in the log domain. **Choice**: the mean likelihood is scaled by
 //!    `σ(z) √(2π)`, `σ(z) = K1 |z| + K2` (one factor per update, so the weights are
-//!    unchanged), because the raw density's `1/σ` falls ~17× whenever the aircraft
-//!    enters the thermal, which would read as a lost thermal at every pass. The averages are tracked by every kind (they feed the
+//!    unchanged), because the raw density's `1/σ` falls several-fold whenever the
+//!    aircraft enters the thermal, which would read as a lost thermal at every pass. The averages are tracked by every kind (they feed the
 //!    trust), only the adaptive kinds inject.
 //!
 //! # Robustness
@@ -58,8 +77,8 @@
 //!   horizontal spread and `r2` the estimated radius: a cloud much tighter than the
 //!   thermal is localised (0.5 at a spread of a quarter radius);
 //! - `c_fit = exp(−ν̄² / 8)`, `ν̄²` an exponential average (α = 0.02 per update, ≈ 10 s, longer than the gaps between passes)
-//!   of the squared normalised innovation `((z − ĥ⁻) / σ(ĥ⁻))²` of the prior
-//!   predictive mean ĥ⁻: a tight cloud in the wrong place mispredicts the measurements;
+//!   of the squared normalised innovation `((z − ĥ⁻) / σ)²` of the prior
+//!   predictive mean ĥ⁻ (`σ` of the noise scale: `σ(z)`, or `σ(ĥ⁻)` for `prediction`): a tight cloud in the wrong place mispredicts the measurements;
 //! - `c_health = min(1, w_fast / w_slow)`: the recent likelihood has fallen behind the
 //!   long-run one when the thermal is being lost.
 //!
@@ -76,14 +95,15 @@ use std::time::Instant;
 
 use nalgebra::Matrix6;
 use rand::{RngExt, SeedableRng};
-use rand_distr::{Distribution, Gamma, StandardNormal};
+use rand_distr::{Distribution, Gamma};
 use rand_pcg::Pcg64Mcg;
 use updraft_interfaces::{
-    EnergyRate, FilterConfig, FilterKind, Header, NavState, Particle, ThermalEstimate,
+    EnergyRate, FilterConfig, FilterKind, Header, NavState, NoiseScale, Particle, ThermalEstimate,
 };
 use updraft_models::G_MPS2;
 use updraft_models::updraft::{MAX_DRIFT_SPEED_MPS, UpdraftModel};
 
+use crate::gauss::Gauss;
 use crate::observation::{Aircraft, particle_observation, to_models};
 use crate::regularize::{self, NX};
 use crate::resample;
@@ -163,12 +183,20 @@ pub struct ThermalFilter {
     wstar_sigma_mps: f64,
     k1: f64,
     k2_w: f64,
+    noise_scale: NoiseScale,
     generation_radius_m: f64,
     zi_prior: Gamma<f64>,
     wstar_prior: Gamma<f64>,
     lock_trust: f64,
 
     rng: Pcg64Mcg,
+    /// Bulk normals of propagation and regularization.
+    gauss: Gauss,
+    /// Buffer of those normals: 6 per particle.
+    eps: Vec<f64>,
+    /// Per-component variance of this update's drift noise, m²/s², when it is fused
+    /// into the regularization jitter (regularized kinds); 0 otherwise.
+    uv_var: f64,
     p: Soa,
     /// Back buffer of resampling; after an update it holds the weighted set of that
     /// update (before resampling), whose weights are in `w`.
@@ -271,6 +299,7 @@ impl ThermalFilter {
             wstar_sigma_mps: finite_or(config.wstar_sigma_mps, d.wstar_sigma_mps).max(0.0),
             k1: finite_or(config.k1, d.k1).max(0.0),
             k2_w: positive_or(config.k2_w, d.k2_w),
+            noise_scale: config.noise_scale,
             generation_radius_m: positive_or(config.generation_radius_m, d.generation_radius_m),
             zi_prior: gamma(
                 config.zi_mean_m,
@@ -286,6 +315,13 @@ impl ThermalFilter {
             ),
             lock_trust: finite_or(config.lock_trust, d.lock_trust).clamp(0.0, 1.0),
             rng: Pcg64Mcg::seed_from_u64(seed),
+            // The four normal streams: seeds derived from the filter seed by a fixed
+            // odd-constant offset per lane (splitmix-like; any distinct seeds do).
+            gauss: Gauss::new(std::array::from_fn(|k| {
+                seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(k as u64 + 1))
+            })),
+            eps: vec![0.0; NX * n],
+            uv_var: 0.0,
             p: Soa::new(n),
             q: Soa::new(n),
             a: vec![0.0; n],
@@ -408,37 +444,51 @@ impl ThermalFilter {
         self.w.fill(1.0 / self.n as f64);
     }
 
-    fn normal(&mut self) -> f64 {
-        StandardNormal.sample(&mut self.rng)
-    }
-
     fn propagate(&mut self, dt_s: f64) {
-        let scale = (dt_s / (self.period_ns as f64 * 1e-9)).sqrt();
-        let (sd, sz, sw) = (
-            self.drift_sigma_mps * scale,
-            self.zi_sigma_m * scale,
-            self.wstar_sigma_mps * scale,
+        let scale2 = dt_s / (self.period_ns as f64 * 1e-9);
+        let scale = scale2.sqrt();
+        let (sz, sw) = (self.zi_sigma_m * scale, self.wstar_sigma_mps * scale);
+        // Drift noise: an isotropic 2-D Gaussian with σ = δdrift/√2 per component, the
+        // same covariance (δdrift²/2 · I) as MODEL.md's |ε| ~ N(0, δdrift²) along a
+        // uniformly random direction. Regularized kinds fuse it into this update's
+        // jitter (it does not touch this update's weights: x, y advance with the old
+        // drift), so it costs no draws here.
+        let uv_var = 0.5 * self.drift_sigma_mps * self.drift_sigma_mps * scale2;
+        let fused = self.kind.is_regularized();
+        let n = self.n;
+        let per = if fused { 2 } else { 4 };
+        let eps = &mut self.eps[..per * n];
+        self.gauss.fill(eps);
+        let p = &mut self.p;
+        let (x, y, u, v, zi, ws) = (
+            &mut p.x[..n],
+            &mut p.y[..n],
+            &mut p.u[..n],
+            &mut p.v[..n],
+            &mut p.zi[..n],
+            &mut p.ws[..n],
         );
-        for i in 0..self.n {
-            self.p.x[i] += self.p.u[i] * dt_s;
-            self.p.y[i] += self.p.v[i] * dt_s;
-            // |ε| ~ N(0, δ²) along a uniformly random direction (a normalised pair of
-            // normals); the sign of the magnitude only flips the direction.
-            let m = sd * self.normal();
-            let (g1, g2) = (self.normal(), self.normal());
-            let g = (g1 * g1 + g2 * g2).sqrt();
-            let (mut u, mut v) = (self.p.u[i], self.p.v[i]);
-            if g > 0.0 {
-                u += m * g1 / g;
-                v += m * g2 / g;
+        for i in 0..n {
+            x[i] += u[i] * dt_s;
+            y[i] += v[i] * dt_s;
+        }
+        let (ez, rest) = eps.split_at(n);
+        let (ew, euv) = rest.split_at(n);
+        for i in 0..n {
+            zi[i] = reflect_above(zi[i] + sz * ez[i], ZI_FLOOR_M);
+            ws[i] = reflect_above(ws[i] + sw * ew[i], WSTAR_FLOOR_MPS);
+        }
+        if fused {
+            self.uv_var = uv_var;
+        } else {
+            let sd = uv_var.sqrt();
+            let (eu, ev) = euv.split_at(n);
+            for i in 0..n {
+                let (mut a, mut b) = (u[i] + sd * eu[i], v[i] + sd * ev[i]);
+                cap_drift(&mut a, &mut b);
+                u[i] = a;
+                v[i] = b;
             }
-            cap_drift(&mut u, &mut v);
-            self.p.u[i] = u;
-            self.p.v[i] = v;
-            let dz = sz * self.normal();
-            let dw = sw * self.normal();
-            self.p.zi[i] = reflect_above(self.p.zi[i] + dz, ZI_FLOOR_M);
-            self.p.ws[i] = reflect_above(self.p.ws[i] + dw, WSTAR_FLOOR_MPS);
         }
     }
 
@@ -456,6 +506,7 @@ impl ThermalFilter {
             mass_kg: self.mass_kg,
         };
         let t_ns = header.sim_time_ns;
+        self.uv_var = 0.0;
         if !self.initialised {
             self.regenerate_all(ac.x_m, ac.y_m);
             self.initialised = true;
@@ -469,27 +520,56 @@ impl ThermalFilter {
 
         // Weigh.
         let (k1, k2) = (self.k1, self.k2_w);
-        let mut prior_pred = 0.0;
-        for i in 0..self.n {
-            let (h, r2, wc) = particle_observation(
-                self.model,
-                &ac,
-                self.p.x[i],
-                self.p.y[i],
-                self.p.zi[i],
-                self.p.ws[i],
+        let sigma_z = k1 * z.abs() + k2;
+        let n = self.n;
+        let prior_pred;
+        {
+            let p = &self.p;
+            let (px, py, pzi, pws) = (&p.x[..n], &p.y[..n], &p.zi[..n], &p.ws[..n]);
+            let (a, hpred, r2v, wcv) = (
+                &mut self.a[..n],
+                &mut self.hpred[..n],
+                &mut self.r2[..n],
+                &mut self.wc[..n],
             );
-            let sigma = k1 * h.abs() + k2;
-            let nu = (z - h) / sigma;
-            self.a[i] = -0.5 * nu * nu;
-            self.inv_sigma[i] = 1.0 / sigma;
-            self.hpred[i] = h;
-            self.r2[i] = r2;
-            self.wc[i] = wc;
-            prior_pred += h;
+            let mut sum_h = 0.0;
+            for i in 0..n {
+                let (h, r2, wc) =
+                    particle_observation(self.model, &ac, px[i], py[i], pzi[i], pws[i]);
+                hpred[i] = h;
+                r2v[i] = r2;
+                wcv[i] = wc;
+                sum_h += h;
+            }
+            prior_pred = sum_h / n as f64;
+            match self.noise_scale {
+                NoiseScale::Measurement => {
+                    let inv = 1.0 / sigma_z;
+                    for i in 0..n {
+                        let nu = (z - hpred[i]) * inv;
+                        a[i] = -0.5 * nu * nu;
+                    }
+                }
+                NoiseScale::Prediction => {
+                    let inv_sigma = &mut self.inv_sigma[..n];
+                    for i in 0..n {
+                        let sigma = k1 * hpred[i].abs() + k2;
+                        let s = 1.0 / sigma;
+                        let nu = (z - hpred[i]) * s;
+                        a[i] = -0.5 * nu * nu;
+                        inv_sigma[i] = s;
+                    }
+                }
+            }
         }
-        prior_pred /= self.n as f64;
-        let log_sum = match resample::normalise(&self.a, &self.inv_sigma, &mut self.w) {
+        let normalised = match self.noise_scale {
+            // The common factor 1/σ(z) is left out of the weights and taken back below.
+            NoiseScale::Measurement => {
+                resample::normalise_exp(&self.a, &mut self.w).map(|ls| ls - sigma_z.ln())
+            }
+            NoiseScale::Prediction => resample::normalise(&self.a, &self.inv_sigma, &mut self.w),
+        };
+        let log_sum = match normalised {
             Some(ls) => ls,
             None => {
                 // No finite likelihood: start again around the aircraft.
@@ -504,8 +584,7 @@ impl ThermalFilter {
         // likelihood fall ~17× whenever the aircraft enters the thermal (σ grows with
         // |h| through K1), which the adaptive filters would mistake for a lost
         // thermal. Scaled, it measures the fit alone (1 for a perfect prediction).
-        let sigma_z = k1 * z.abs() + k2;
-        let log_w_avg = log_sum - (self.n as f64).ln() + sigma_z.ln();
+        let log_w_avg = log_sum - (n as f64).ln() + sigma_z.ln();
         if log_w_avg.is_finite() {
             if self.seq == 0 || !self.log_w_slow.is_finite() {
                 self.log_w_slow = log_w_avg;
@@ -515,15 +594,21 @@ impl ThermalFilter {
                 self.log_w_fast = log_mix(self.log_w_fast, log_w_avg, self.alpha_fast);
             }
         }
-        let ess = resample::effective_sample_size(&self.w);
 
-        // Estimate from the weighted set.
-        let (mean, cov) = regularize::weighted_mean_cov(self.p.cols(), &self.w);
-        let dot = |v: &[f64], w: &[f64]| v.iter().zip(w).map(|(a, b)| a * b).sum::<f64>();
-        let r2_mean = dot(&self.r2, &self.w);
-        let wc_mean = dot(&self.wc, &self.w);
-        let pred = dot(&self.hpred, &self.w);
-        let sigma_prior = k1 * prior_pred.abs() + k2;
+        // Estimate from the weighted set (one pass).
+        let mo =
+            regularize::weighted_moments(self.p.cols(), [&self.r2, &self.wc, &self.hpred], &self.w);
+        let (mean, cov) = (mo.mean, mo.cov);
+        let [r2_mean, wc_mean, pred] = mo.extra_mean;
+        let ess = if mo.sum_w2 > 0.0 {
+            1.0 / mo.sum_w2
+        } else {
+            0.0
+        };
+        let sigma_prior = match self.noise_scale {
+            NoiseScale::Measurement => sigma_z,
+            NoiseScale::Prediction => k1 * prior_pred.abs() + k2,
+        };
         let nu_prior = (z - prior_pred) / sigma_prior;
         let nis = finite_or(nu_prior * nu_prior, 1.0e6);
         self.nis_avg = if self.seq == 0 {
@@ -546,14 +631,31 @@ impl ThermalFilter {
         resample::low_variance(&self.w, u0, &mut self.idx);
         {
             let (p, q) = (&self.p, &mut self.q);
-            for (m, &j) in self.idx.iter().enumerate() {
-                let j = j as usize;
-                q.x[m] = p.x[j];
-                q.y[m] = p.y[j];
-                q.u[m] = p.u[j];
-                q.v[m] = p.v[j];
-                q.zi[m] = p.zi[j];
-                q.ws[m] = p.ws[j];
+            let (px, py, pu, pv, pz, pw) = (
+                &p.x[..n],
+                &p.y[..n],
+                &p.u[..n],
+                &p.v[..n],
+                &p.zi[..n],
+                &p.ws[..n],
+            );
+            let (qx, qy, qu, qv, qz, qw) = (
+                &mut q.x[..n],
+                &mut q.y[..n],
+                &mut q.u[..n],
+                &mut q.v[..n],
+                &mut q.zi[..n],
+                &mut q.ws[..n],
+            );
+            for (m, &j) in self.idx[..n].iter().enumerate() {
+                // `low_variance` returns indices < n.
+                let j = (j as usize).min(n - 1);
+                qx[m] = px[j];
+                qy[m] = py[j];
+                qu[m] = pu[j];
+                qv[m] = pv[j];
+                qz[m] = pz[j];
+                qw[m] = pw[j];
             }
         }
         std::mem::swap(&mut self.p, &mut self.q);
@@ -564,20 +666,16 @@ impl ThermalFilter {
             if fallback {
                 self.covariance_fallbacks += 1;
             }
-            let h = self.regularization_gain * regularize::h_opt(self.n);
-            self.regularize_all(h, &d);
+            let h = self.regularization_gain * regularize::h_opt(n);
+            let l = regularize::fused_factor(h, &d, self.uv_var);
+            self.regularize_all(&l);
         }
 
         let mut injected = 0usize;
         if self.kind.is_adaptive() {
             let p_inject = (1.0 - ratio).max(0.0);
             if p_inject > 0.0 && p_inject.is_finite() {
-                for i in 0..self.n {
-                    if self.rng.random::<f64>() < p_inject {
-                        self.generate(i, ac.x_m, ac.y_m);
-                        injected += 1;
-                    }
-                }
+                injected = self.inject(p_inject, ac.x_m, ac.y_m);
             }
         }
 
@@ -597,7 +695,7 @@ impl ThermalFilter {
                 seq: self.seq,
             },
             estimator: self.kind.code(),
-            particle_count: self.n as u32,
+            particle_count: n as u32,
             state_mean,
             state_cov,
             r2_m: finite_or(r2_mean, 0.0),
@@ -607,7 +705,7 @@ impl ThermalFilter {
             predicted_energy_rate_w: finite_or(pred, 0.0),
             measured_energy_rate_w: z,
             effective_sample_size: finite_or(ess, 0.0),
-            injected_fraction: injected as f64 / self.n as f64,
+            injected_fraction: injected as f64 / n as f64,
             trust,
             locked: trust >= self.lock_trust,
             update_time_us: 0.0,
@@ -620,23 +718,81 @@ impl ThermalFilter {
         est
     }
 
-    fn regularize_all(&mut self, h: f64, d: &Matrix6<f64>) {
-        for i in 0..self.n {
-            let mut eps = [0.0; NX];
-            for e in eps.iter_mut() {
-                *e = self.normal();
+    /// Replaces each particle by a newly generated one with probability `p`
+    /// (independently), returns how many. The gaps between replaced particles are
+    /// drawn from their geometric law (`⌊ln u / ln(1 − p)⌋`), which is the same
+    /// Bernoulli process as one uniform per particle but costs `N p + 1` draws.
+    fn inject(&mut self, p: f64, ax: f64, ay: f64) -> usize {
+        let n = self.n;
+        if p >= 1.0 {
+            self.regenerate_positions(0..n, ax, ay);
+            return n;
+        }
+        let ln_q = (-p).ln_1p();
+        let mut i = 0usize;
+        let mut count = 0usize;
+        loop {
+            // u in (0, 1]: ln u is finite and ≤ 0.
+            let u = 1.0 - self.rng.random::<f64>();
+            let gap = (u.ln() / ln_q).floor();
+            if gap.is_nan() || gap >= (n - i) as f64 {
+                break;
             }
-            let p = &mut self.p;
-            let mut x = [p.x[i], p.y[i], p.u[i], p.v[i], p.zi[i], p.ws[i]];
-            regularize::jitter(&mut x, h, d, &eps);
-            let (mut u, mut v) = (x[2], x[3]);
-            cap_drift(&mut u, &mut v);
-            p.x[i] = x[0];
-            p.y[i] = x[1];
-            p.u[i] = u;
-            p.v[i] = v;
-            p.zi[i] = reflect_above(x[4], ZI_FLOOR_M);
-            p.ws[i] = reflect_above(x[5], WSTAR_FLOOR_MPS);
+            i += gap as usize;
+            self.generate(i, ax, ay);
+            count += 1;
+            i += 1;
+            if i >= n {
+                break;
+            }
+        }
+        count
+    }
+
+    fn regenerate_positions(&mut self, range: std::ops::Range<usize>, ax: f64, ay: f64) {
+        for i in range {
+            self.generate(i, ax, ay);
+        }
+    }
+
+    /// `x += L ε` for every particle (`L` lower triangular, `ε ~ N(0, I)`), then the
+    /// drift cap and the floors of `zi`, `w*`.
+    fn regularize_all(&mut self, l: &Matrix6<f64>) {
+        let n = self.n;
+        let eps = &mut self.eps[..NX * n];
+        self.gauss.fill(eps);
+        let mut lt = [[0.0; NX]; NX];
+        for (r, row) in lt.iter_mut().enumerate() {
+            for (c, e) in row.iter_mut().enumerate().take(r + 1) {
+                *e = l[(r, c)];
+            }
+        }
+        let p = &mut self.p;
+        let (x, y, u, v, zi, ws) = (
+            &mut p.x[..n],
+            &mut p.y[..n],
+            &mut p.u[..n],
+            &mut p.v[..n],
+            &mut p.zi[..n],
+            &mut p.ws[..n],
+        );
+        for (i, e) in eps.chunks_exact(NX).enumerate().take(n) {
+            let e: &[f64; NX] = e.try_into().expect("chunks of NX");
+            let j = |r: usize| {
+                let mut s = 0.0;
+                for c in 0..=r {
+                    s += lt[r][c] * e[c];
+                }
+                s
+            };
+            x[i] += j(0);
+            y[i] += j(1);
+            let (mut a, mut b) = (u[i] + j(2), v[i] + j(3));
+            cap_drift(&mut a, &mut b);
+            u[i] = a;
+            v[i] = b;
+            zi[i] = reflect_above(zi[i] + j(4), ZI_FLOOR_M);
+            ws[i] = reflect_above(ws[i] + j(5), WSTAR_FLOOR_MPS);
         }
     }
 

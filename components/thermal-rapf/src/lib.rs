@@ -7,6 +7,8 @@
 //! exception: the update's wall time is measured for `update_time_us`).
 //!
 //! - [`filter`]: the filter, its update cycle, robustness rules, trust and lock;
+//! - [`fastmath`]: inlinable `ln`, `exp`, `powf`, `cbrt` of the hot loop;
+//! - [`gauss`]: bulk standard-normal draws (ziggurat on four interleaved streams);
 //! - [`observation`]: the observation model `h` per particle (Allen's reference
 //!   function with its analytic gradient, one pass);
 //! - [`resample`]: normalisation of the weights and low-variance resampling;
@@ -21,7 +23,9 @@
 //! allocator) and costs O(N).
 
 pub mod bench;
+pub mod fastmath;
 pub mod filter;
+pub mod gauss;
 pub mod observation;
 pub mod regularize;
 pub mod resample;

@@ -18,8 +18,9 @@
 //! computed in one pass, analytically per piece (bell, clamp, downdraft ring; at kinks
 //! the one-sided derivative of the active piece). This is the **choice** for the
 //! gradient of the observation model: exact away from the kinks, one `cbrt`, at most one
-//! `powf` (skipped beyond `r/r2 = 1.2`, where the clamped bell is 0) and at most one
-//! `sin`/`cos` pair, and no second evaluation. Tested against
+//! `powf` (skipped beyond `r/r2 = 1.2`, where the clamped bell is 0; both the inlinable
+//! versions of [`crate::fastmath`]) and at most one `sin`/`cos` pair, and no second
+//! evaluation. Tested against
 //! `updraft_models::allen_reference` (value, to 1e-9) and against the central differences
 //! of `updraft_models::updraft_gradient`. The printed and Gaussian variants go through
 //! `updraft_models::evaluate` and its central-difference gradient (five evaluations;
@@ -119,7 +120,7 @@ pub fn reference_w_grad(r_m: f64, h_m: f64, zi_m: f64, wstar_mps: f64) -> WGrad 
     let zeta_in = zeta_raw > 0.0 && zeta_raw < updraft::ZETA_MAX;
     let zeta = zeta_raw.max(0.0).min(updraft::ZETA_MAX);
     let wstar = wstar_mps.max(0.0).min(updraft::WSTAR_MAX_MPS);
-    let cz = zeta.cbrt();
+    let cz = crate::fastmath::cbrt(zeta);
     let rbar = 0.102 * cz * (1.0 - 0.25 * zeta) * zi;
     let wbar = cz * (1.0 - 1.1 * zeta) * wstar;
     // d/dh of cz·f(ζ) = cz (f/(3ζ) + f') / zi.
@@ -154,26 +155,25 @@ pub fn reference_w_grad(r_m: f64, h_m: f64, zi_m: f64, wstar_mps: f64) -> WGrad 
     let rho = r / r2;
     let drho_dh = -rho * inv_r2 * dr2_dh;
 
-    let (ws, dws_drho) = if below_zi && rho < BELL_ZERO_RHO {
+    // Bell, computed for every particle and selected without branches: whether a
+    // particle is inside 1.2 r2 is a coin flip near the aircraft, and a mispredicted
+    // branch costs more than the (inlined) power. Beyond 1.2 r2 `u` stays below
+    // 0.62 · (r/r2 + 0.72), so `p` is finite (`fastmath::exp` clamps) and is discarded.
+    let (ws, dws_drho) = {
         let [k1, k2, k3, k4] = REFERENCE_SHAPE[row_index(s)];
         let t = rho + k3;
         let u = k1 * t.abs();
-        let p = u.powf(k2);
-        let b = 1.0 / (1.0 + p) + k4 * rho;
-        if b > 0.0 {
-            let inv1p = 1.0 / (1.0 + p);
-            // d/dρ u^k2 = k2 u^(k2-1) k1 sgn(t) = k2 k1 sgn(t) p / u (0 at u = 0, k2 > 1).
-            let dp = if u > 0.0 {
-                k2 * k1 * t.signum() * p / u
-            } else {
-                0.0
-            };
-            (b, -dp * inv1p * inv1p + k4)
-        } else {
-            (0.0, 0.0)
-        }
-    } else {
-        (0.0, 0.0)
+        let p = crate::fastmath::powf(u, k2);
+        let inv1p = 1.0 / (1.0 + p);
+        let b = inv1p + k4 * rho;
+        // d/dρ u^k2 = k2 u^(k2-1) k1 sgn(t) = k2 k1 sgn(t) p / u (0 at u = 0, k2 > 1).
+        let dp = k2 * k1 * t.signum() * p / u.max(f64::MIN_POSITIVE);
+        let dp = if u > 0.0 { dp } else { 0.0 };
+        let on = below_zi && rho < BELL_ZERO_RHO && b > 0.0;
+        (
+            if on { b } else { 0.0 },
+            if on { -dp * inv1p * inv1p + k4 } else { 0.0 },
+        )
     };
     // Ring: min(swd (π/6) sin(πρ), 0) for r > r1, ρ < 2: non-zero only for 1 < ρ < 2,
     // where sin(πρ) < 0.

@@ -24,29 +24,130 @@ pub fn h_opt(n: usize) -> f64 {
     (4.0 / ((nx + 2.0) * n.max(1) as f64)).powf(1.0 / (nx + 4.0))
 }
 
-/// Weighted mean and covariance of a struct-of-arrays particle set
-/// (`cols[k][i]` = state `k` of particle `i`), normalised weights `w`. Two passes
-/// (mean, then centred products) for accuracy.
-pub fn weighted_mean_cov(cols: [&[f64]; NX], w: &[f64]) -> (Vector6<f64>, Matrix6<f64>) {
-    let mut mean = Vector6::zeros();
-    for k in 0..NX {
-        mean[k] = cols[k].iter().zip(w).map(|(x, wi)| x * wi).sum();
-    }
-    // Upper triangle, accumulated per pair in a tight loop over particles.
-    let mut cov = Matrix6::zeros();
-    for a in 0..NX {
-        let (ca, ma) = (cols[a], mean[a]);
-        for b in a..NX {
-            let (cb, mb) = (cols[b], mean[b]);
-            let mut s = 0.0;
-            for i in 0..w.len() {
-                s += w[i] * (ca[i] - ma) * (cb[i] - mb);
-            }
-            cov[(a, b)] = s;
-            cov[(b, a)] = s;
+/// Weighted moments of a struct-of-arrays particle set, from one pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Moments {
+    /// Weighted mean of the states.
+    pub mean: Vector6<f64>,
+    /// Weighted covariance of the states (`Σ w (x − m)(x − m)ᵀ / Σ w`).
+    pub cov: Matrix6<f64>,
+    /// Weighted means of the extra per-particle quantities.
+    pub extra_mean: [f64; 3],
+    /// `Σ w²` (for the effective sample size `1 / Σ w²` of normalised weights).
+    pub sum_w2: f64,
+}
+
+/// Independent partial sums of the reductions: they break the add latency chain and
+/// let the compiler use vector registers; the summation order is fixed, so the result
+/// is deterministic.
+const LANES: usize = 4;
+
+#[inline(always)]
+fn lanes_sum(acc: [f64; LANES]) -> f64 {
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
+/// `Σ wᵢ xᵢ`.
+fn wsum(w: &[f64], x: &[f64]) -> f64 {
+    let x = &x[..w.len()];
+    let mut acc = [0.0; LANES];
+    let (wc, xc) = (w.chunks_exact(LANES), x.chunks_exact(LANES));
+    let (wr, xr) = (wc.remainder(), xc.remainder());
+    for (wc, xc) in wc.zip(xc) {
+        for l in 0..LANES {
+            acc[l] += wc[l] * xc[l];
         }
     }
-    (mean, cov)
+    for (w, x) in wr.iter().zip(xr) {
+        acc[0] += w * x;
+    }
+    lanes_sum(acc)
+}
+
+/// `Σ wᵢ (aᵢ − ma)(bᵢ − mb)`.
+fn wcov(w: &[f64], a: &[f64], ma: f64, b: &[f64], mb: f64) -> f64 {
+    let (a, b) = (&a[..w.len()], &b[..w.len()]);
+    let mut acc = [0.0; LANES];
+    let (wc, ac, bc) = (
+        w.chunks_exact(LANES),
+        a.chunks_exact(LANES),
+        b.chunks_exact(LANES),
+    );
+    let (wr, ar, br) = (wc.remainder(), ac.remainder(), bc.remainder());
+    for ((wc, ac), bc) in wc.zip(ac).zip(bc) {
+        for l in 0..LANES {
+            acc[l] += wc[l] * (ac[l] - ma) * (bc[l] - mb);
+        }
+    }
+    for ((w, a), b) in wr.iter().zip(ar).zip(br) {
+        acc[0] += w * (a - ma) * (b - mb);
+    }
+    lanes_sum(acc)
+}
+
+/// Weighted moments of `cols[k][i]` (state `k` of particle `i`) and of three extra
+/// per-particle quantities, weights `w` (normalised or not). Two passes (means, then
+/// centred products) for accuracy, each a set of short vectorisable reductions over
+/// contiguous columns.
+pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Moments {
+    let wtot = w.iter().sum::<f64>();
+    let inv = if wtot > 0.0 { 1.0 / wtot } else { 0.0 };
+    let mut mean = Vector6::zeros();
+    for k in 0..NX {
+        mean[k] = wsum(w, cols[k]) * inv;
+    }
+    let mut cov = Matrix6::zeros();
+    for a in 0..NX {
+        for b in a..NX {
+            let v = wcov(w, cols[a], mean[a], cols[b], mean[b]) * inv;
+            cov[(a, b)] = v;
+            cov[(b, a)] = v;
+        }
+    }
+    Moments {
+        mean,
+        cov,
+        extra_mean: extra.map(|e| wsum(w, e) * inv),
+        sum_w2: wsum(w, w) * inv * inv,
+    }
+}
+
+/// Weighted mean and covariance of a struct-of-arrays particle set
+/// (`cols[k][i]` = state `k` of particle `i`), weights `w` (one pass, see
+/// [`weighted_moments`]).
+pub fn weighted_mean_cov(cols: [&[f64]; NX], w: &[f64]) -> (Vector6<f64>, Matrix6<f64>) {
+    let m = weighted_moments(cols, [w, w, w], w);
+    (m.mean, m.cov)
+}
+
+/// The factor `L` (lower triangular) of the fused per-particle noise
+/// `h² D Dᵀ + diag(0, 0, q, q, 0, 0)`: the regularization jitter plus the drift noise
+/// of the same update (`q` per component), in one draw of six normals. With `q = 0`
+/// it is `h D`. If the sum has no Cholesky factor (`h = 0`, where this is exact, or
+/// rounding), `h D` with the drift rows and columns replaced by the diagonal
+/// `√(q + h² (DDᵀ)ᵢᵢ)` (the drift's variances kept, its correlations dropped).
+pub fn fused_factor(h: f64, d: &Matrix6<f64>, q: f64) -> Matrix6<f64> {
+    let hd = d * h;
+    if q <= 0.0 {
+        return hd;
+    }
+    let mut c = hd * hd.transpose();
+    c[(2, 2)] += q;
+    c[(3, 3)] += q;
+    if c.iter().all(|v| v.is_finite())
+        && let Some(ch) = c.cholesky()
+    {
+        return ch.l();
+    }
+    let mut l = hd;
+    for k in [2, 3] {
+        for j in 0..NX {
+            l[(k, j)] = 0.0;
+            l[(j, k)] = if j == k { 0.0 } else { l[(j, k)] };
+        }
+        l[(k, k)] = c[(k, k)].max(0.0).sqrt();
+    }
+    l
 }
 
 /// The lower-triangular factor `D` with `D Dᵀ = S` (or the documented fallback), and

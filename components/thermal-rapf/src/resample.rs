@@ -2,13 +2,20 @@
 //! filter here, kept free of the thermal model so it can be checked on a
 //! textbook linear-Gaussian problem against the Kalman filter (see the tests).
 
+/// Likelihoods below `e^LOG_WEIGHT_FLOOR ≈ 1e-30` of the best particle's (in the
+/// exponent) are set to 0. Why: such a weight changes no estimate (at N = 10⁶ the
+/// neglected mass is ≤ 1e-24), but weights of 1e-300 make the moment products
+/// subnormal, and each subnormal operation costs ≈ 100 cycles of microcode (it
+/// doubled the update time with the sharp measurement-scaled likelihood).
+pub const LOG_WEIGHT_FLOOR: f64 = -69.0;
+
 /// Turns per-particle log-likelihood parts into normalised weights, robustly.
 ///
 /// The likelihood of particle `i` is `exp(a[i]) · s[i]` (for a Gaussian,
 /// `a = −½ ν²` and `s = 1/σ`), so no logarithm is taken per particle: the exponent is
 /// shifted by `max a` before `exp`, which cannot underflow every particle to zero
 /// as long as the scale factors are bounded away from 0 (they are: `σ ≤ K1 |h|max + K2`).
-/// Non-finite entries get weight 0. On return `w` holds the normalised weights.
+/// Non-finite entries and those below [`LOG_WEIGHT_FLOOR`] get weight 0. On return `w` holds the normalised weights.
 ///
 /// Returns `ln (Σ exp(a) s)`, i.e. the log of the *sum* of the likelihoods, or `None`
 /// when no entry is finite (then `w` is left uniform: the caller recovers).
@@ -28,9 +35,53 @@ pub fn normalise(a: &[f64], s: &[f64], w: &mut [f64]) -> Option<f64> {
     }
     let mut sum = 0.0;
     for ((wi, &ai), &si) in w.iter_mut().zip(a).zip(s) {
-        let l = (ai - m).exp() * si;
+        let d = ai - m;
+        let l = if d > LOG_WEIGHT_FLOOR {
+            crate::fastmath::exp(d) * si
+        } else {
+            0.0
+        };
         // NaN/Inf/negative (a bad scale) never enter.
         let l = if l.is_finite() && l > 0.0 { l } else { 0.0 };
+        *wi = l;
+        sum += l;
+    }
+    if !(sum > 0.0 && sum.is_finite()) {
+        w.fill(1.0 / n as f64);
+        return None;
+    }
+    let inv = 1.0 / sum;
+    for wi in w.iter_mut() {
+        *wi *= inv;
+    }
+    Some(m + sum.ln())
+}
+
+/// [`normalise`] with every scale factor 1: likelihood `exp(a[i])`. Returns
+/// `ln Σ exp(a)`, or `None` when no entry is finite (`w` left uniform).
+pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> {
+    debug_assert!(a.len() == w.len());
+    let mut m = f64::NEG_INFINITY;
+    for &ai in a {
+        if ai > m {
+            m = ai;
+        }
+    }
+    let n = w.len();
+    if !m.is_finite() || n == 0 {
+        w.fill(1.0 / n.max(1) as f64);
+        return None;
+    }
+    let mut sum = 0.0;
+    for (wi, &ai) in w.iter_mut().zip(a) {
+        // exp of a non-positive number, inlined (`fastmath`); below the floor (NaN and
+        // −∞ too) 0, see [`LOG_WEIGHT_FLOOR`].
+        let d = ai - m;
+        let l = if d > LOG_WEIGHT_FLOOR {
+            crate::fastmath::exp(d)
+        } else {
+            0.0
+        };
         *wi = l;
         sum += l;
     }
