@@ -352,6 +352,9 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     Ok((k, n))
 }
 
+/// The rows of one flight, or why it could not be flown.
+type FlightResult = Result<Vec<RunRow>, String>;
+
 /// Flies run `run` of `scenario` once and scores every estimator on it.
 fn run_one(
     scenario: &Scenario,
@@ -735,7 +738,11 @@ pub fn run(args: CampaignArgs) -> CliResult {
         .ok_or("campaign needs --out DIR (where table.md, runs.csv and summary.json go)")?;
     let mut base = crate::scenario_cmd::load_or_default(args.scenario.as_ref())?;
     if let Some(d) = args.duration {
-        base = base.with_override("duration_s", &format!("{d}"))?;
+        let (with_d, note) = base.with_duration(d)?;
+        if let Some(note) = note {
+            eprintln!("note: {note}");
+        }
+        base = with_d;
     }
     if args.runs == 0 {
         return Err("--runs must be at least 1".into());
@@ -795,8 +802,7 @@ pub fn run(args: CampaignArgs) -> CliResult {
         .expect("valid template"),
     );
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<Vec<RunRow>, String>>>> =
-        Mutex::new(vec![None; jobs.len()]);
+    let results: Mutex<Vec<Option<FlightResult>>> = Mutex::new(vec![None; jobs.len()]);
     std::thread::scope(|scope| {
         for _ in 0..threads.min(jobs.len()) {
             scope.spawn(|| {

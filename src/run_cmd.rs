@@ -209,17 +209,11 @@ pub fn resolve_scenario(args: &RunArgs) -> Result<Scenario, Box<dyn std::error::
         s.seed = seed;
     }
     if let Some(d) = args.duration {
-        s.duration_s = d;
-        if d.is_finite() && d > 0.0 && s.steady_state_start_s >= d {
-            // The default steady state starts at 120 s; keep the same fraction of a
-            // shorter run rather than refuse it.
-            let start = s.steady_state_start_s * d / 600.0_f64.max(d);
-            eprintln!(
-                "note: steady_state_start_s ({} s) is not before --duration {d} s; using {start} s",
-                s.steady_state_start_s
-            );
-            s.steady_state_start_s = start;
+        let (with_d, note) = s.with_duration(d)?;
+        if let Some(note) = note {
+            eprintln!("note: {note}");
         }
+        s = with_d;
     }
     s.validate()?;
     Ok(s)
@@ -523,6 +517,7 @@ pub fn summarize_file(
     };
     let mut summary = record.summary(scenario);
     let lost = log.losses().map(|r| r.total().lost).unwrap_or(0);
+    summary.messages.recorded = log.message_count();
     summary.messages.lost = lost;
     Ok((summary, lost))
 }

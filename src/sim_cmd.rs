@@ -29,7 +29,11 @@ pub fn run(args: SimArgs) -> CliResult {
         scenario.seed = seed;
     }
     if let Some(d) = args.duration {
-        scenario.duration_s = d;
+        let (with_d, note) = scenario.with_duration(d)?;
+        if let Some(note) = note {
+            eprintln!("note: {note}");
+        }
+        scenario = with_d;
     }
     // Overrides are checked like the file itself (names the field and its range).
     scenario.validate()?;

@@ -251,9 +251,15 @@ fn assert_same_as_pipeline(scenario: &Scenario, tag: &str) {
     assert_eq!(log.read_all::<ThermalEstimate>().decode_errors, 0);
     assert_eq!(log.read_all::<GuidanceCommand>().decode_errors, 0);
     assert_eq!(log.read_all::<Health>().decode_errors, 0);
-    // The printed summary is the pipeline's, field for field.
-    let bench: RunSummary = serde_json::from_str(&stdout).expect("summary JSON on stdout");
-    assert_eq!(bench, rec.summary(scenario));
+    // The printed summary is the pipeline's, field for field, except the message
+    // count: the bench counts every message in its file (particle cloud and health
+    // too, which the in-process pipeline does not produce).
+    let mut bench: RunSummary = serde_json::from_str(&stdout).expect("summary JSON on stdout");
+    assert_eq!(bench.messages.recorded, log.message_count());
+    let in_process = rec.summary(scenario);
+    assert!(bench.messages.recorded > in_process.messages.recorded);
+    bench.messages.recorded = in_process.messages.recorded;
+    assert_eq!(bench, in_process);
     // The scenario the processes ran is in the file.
     assert_eq!(log.scenario().unwrap(), *scenario);
 }

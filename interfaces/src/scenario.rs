@@ -685,6 +685,29 @@ impl Scenario {
         toml::to_string_pretty(self).expect("a scenario serialises")
     }
 
+    /// The scenario with its duration set to `duration_s` (the CLI's `--duration`).
+    /// A steady-state window that would start at or after the new end keeps its
+    /// fraction of the run instead (the default 120 s of 600 s becomes 24 s of 120 s);
+    /// the returned note says so. Validates the result.
+    pub fn with_duration(
+        &self,
+        duration_s: f64,
+    ) -> Result<(Scenario, Option<String>), ScenarioError> {
+        let mut s = self.clone();
+        s.duration_s = duration_s;
+        let mut note = None;
+        if duration_s.is_finite() && duration_s > 0.0 && s.steady_state_start_s >= duration_s {
+            let start = self.steady_state_start_s * duration_s / self.duration_s.max(duration_s);
+            note = Some(format!(
+                "steady_state_start_s ({} s) is not before the duration {duration_s} s; using {start} s",
+                self.steady_state_start_s
+            ));
+            s.steady_state_start_s = start;
+        }
+        s.validate()?;
+        Ok((s, note))
+    }
+
     /// Plant tick period, s.
     pub fn plant_dt_s(&self) -> f64 {
         1.0 / self.clock.plant_hz
@@ -998,6 +1021,16 @@ mod tests {
         assert_eq!(s, Scenario::default());
         assert_eq!(s.total_ticks(), 30_000);
         assert_eq!(s.ticks_per_filter_update(), 10);
+    }
+
+    #[test]
+    fn a_short_duration_keeps_the_window_fraction() {
+        let (s, note) = Scenario::default().with_duration(120.0).unwrap();
+        assert_eq!((s.duration_s, s.steady_state_start_s), (120.0, 24.0));
+        assert!(note.unwrap().contains("24 s"));
+        let (s, note) = Scenario::default().with_duration(300.0).unwrap();
+        assert_eq!((s.steady_state_start_s, note), (120.0, None));
+        assert!(Scenario::default().with_duration(-1.0).is_err());
     }
 
     #[test]

@@ -192,8 +192,10 @@ fn summary_of_empty_and_hostile_slices_is_all_none() {
 #[test]
 fn lock_time_and_errors_against_a_hand_made_run() {
     // A fixed thermal at the origin; estimates 100 m off until 50 s, then 10 m off.
-    let mut s = Scenario::default();
-    s.steady_state_start_s = 60.0;
+    let s = Scenario {
+        steady_state_start_s: 60.0,
+        ..Default::default()
+    };
     let rec = run(&short(200.0)).unwrap();
     let mut truths = rec.truths.clone();
     for t in &mut truths {

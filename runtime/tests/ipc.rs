@@ -4,6 +4,8 @@
 
 use std::thread;
 
+use iceoryx2::prelude::ZeroCopySend;
+
 use updraft_interfaces::{PlantTruth, topics};
 use updraft_runtime::{Bus, ComponentId, EventLoop, Flow, topic_index, wake_id};
 
@@ -97,4 +99,32 @@ fn an_ack_publisher_marks_its_process_connected() {
 fn bad_bus_names_are_refused() {
     assert!(Bus::open("a/b", "x").is_err());
     assert!(Bus::open("", "x").is_err());
+}
+
+/// A payload with `PlantTruth`'s exact layout (size and alignment) but the next interface
+/// version in its type name, as a process built from a newer `interfaces` would have.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("updraft.PlantTruth.v2")]
+#[repr(C)]
+struct PlantTruthV2(PlantTruth);
+
+#[test]
+fn a_peer_with_another_interface_version_is_refused() {
+    let bus = unique_bus("version");
+    let a = Bus::open_sibling(&bus, "new").unwrap();
+    let _out = a.publisher::<PlantTruth>(topics::PLANT_TRUTH).unwrap();
+    let b = Bus::open_sibling(&bus, "old").unwrap();
+    // Same size and alignment, other type name: iceoryx2 refuses the service.
+    let err = b.subscriber::<PlantTruthV2>(topics::PLANT_TRUTH).err();
+    assert!(
+        err.is_some(),
+        "a v2 subscriber must not attach to a v1 topic"
+    );
+    let msg = err.unwrap().to_string();
+    assert!(
+        msg.contains("plant/truth"),
+        "the error names the topic: {msg}"
+    );
+    // The matching version still attaches.
+    assert!(b.subscriber::<PlantTruth>(topics::PLANT_TRUTH).is_ok());
 }
