@@ -37,7 +37,10 @@ fn no_thermal_no_motor_loses_exactly_the_drag_work() {
         euler_j += 0.5 * m * (last.airspeed_rate_mps2 * dt).powi(2);
         last = p.step(Some(&c)).unwrap();
         assert_eq!(last.power_w, 0.0);
-        assert_eq!(last.wind_ned_mps, [0.0; 3]);
+        // The default's constant horizontal wind and no vertical air motion: the
+        // energy balance (air-relative) must not care about the wind.
+        let f = &s.thermal_field;
+        assert_eq!(last.wind_ned_mps, [f.wind_north_mps, f.wind_east_mps, 0.0]);
     }
     let lost = first.total_energy_j - last.total_energy_j;
     let drag = p.drag_work_j();

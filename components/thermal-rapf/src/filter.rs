@@ -103,6 +103,7 @@ use updraft_interfaces::{
 use updraft_models::G_MPS2;
 use updraft_models::updraft::{MAX_DRIFT_SPEED_MPS, UpdraftModel};
 
+use crate::batch::{self, BellTable};
 use crate::gauss::Gauss;
 use crate::observation::{Aircraft, particle_observation, to_models};
 use crate::regularize::{self, NX};
@@ -172,6 +173,10 @@ struct Block {
 pub struct ThermalFilter {
     kind: FilterKind,
     model: UpdraftModel,
+    /// The tabulated bell of the reference model (process-wide, built once).
+    bell: &'static BellTable,
+    /// Work columns of the batch observation model.
+    scratch: batch::Scratch,
     n: usize,
     mass_kg: f64,
     period_ns: u64,
@@ -287,6 +292,8 @@ impl ThermalFilter {
         ThermalFilter {
             kind: config.kind,
             model: to_models(config.observation_model),
+            bell: BellTable::get(),
+            scratch: batch::Scratch::new(n),
             n,
             mass_kg: positive_or(mass_kg, 2.5),
             period_ns,
@@ -532,16 +539,28 @@ impl ThermalFilter {
                 &mut self.r2[..n],
                 &mut self.wc[..n],
             );
-            let mut sum_h = 0.0;
-            for i in 0..n {
-                let (h, r2, wc) =
-                    particle_observation(self.model, &ac, px[i], py[i], pzi[i], pws[i]);
-                hpred[i] = h;
-                r2v[i] = r2;
-                wcv[i] = wc;
-                sum_h += h;
+            if self.model == UpdraftModel::AllenReference {
+                batch::reference_batch(
+                    self.bell,
+                    &ac,
+                    [px, py, pzi, pws],
+                    batch::Outputs {
+                        hpred: &mut *hpred,
+                        r2: r2v,
+                        wc: wcv,
+                    },
+                    &mut self.scratch,
+                );
+            } else {
+                for i in 0..n {
+                    let (h, r2, wc) =
+                        particle_observation(self.model, &ac, px[i], py[i], pzi[i], pws[i]);
+                    hpred[i] = h;
+                    r2v[i] = r2;
+                    wcv[i] = wc;
+                }
             }
-            prior_pred = sum_h / n as f64;
+            prior_pred = regularize::sum(hpred) / n as f64;
             match self.noise_scale {
                 NoiseScale::Measurement => {
                     let inv = 1.0 / sigma_z;

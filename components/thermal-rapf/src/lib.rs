@@ -9,6 +9,8 @@
 //! - [`filter`]: the filter, its update cycle, robustness rules, trust and lock;
 //! - [`fastmath`]: inlinable `ln`, `exp`, `powf`, `cbrt` of the hot loop;
 //! - [`gauss`]: bulk standard-normal draws (ziggurat on four interleaved streams);
+//! - [`batch`]: the same for the whole particle set at once (tabulated bell,
+//!   branch-free, vectorised): the hot loop;
 //! - [`observation`]: the observation model `h` per particle (Allen's reference
 //!   function with its analytic gradient, one pass);
 //! - [`resample`]: normalisation of the weights and low-variance resampling;
@@ -22,6 +24,7 @@
 //! [`ThermalFilter::new`], an update allocates nothing (tested with a counting global
 //! allocator) and costs O(N).
 
+pub mod batch;
 pub mod bench;
 pub mod fastmath;
 pub mod filter;

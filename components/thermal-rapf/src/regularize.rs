@@ -47,6 +47,22 @@ fn lanes_sum(acc: [f64; LANES]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
+/// `Σ xᵢ`, in [`LANES`] partial sums (a fixed order: deterministic).
+pub fn sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0; LANES];
+    let c = x.chunks_exact(LANES);
+    let r = c.remainder();
+    for c in c {
+        for l in 0..LANES {
+            acc[l] += c[l];
+        }
+    }
+    for x in r {
+        acc[0] += x;
+    }
+    lanes_sum(acc)
+}
+
 /// `Σ wᵢ xᵢ`.
 fn wsum(w: &[f64], x: &[f64]) -> f64 {
     let x = &x[..w.len()];

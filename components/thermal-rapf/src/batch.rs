@@ -1,0 +1,548 @@
+//! The observation model of Allen's reference function for a whole particle set at
+//! once: the filter's hot loop (one evaluation per particle per update).
+//!
+//! Same algebra as [`crate::observation::reference_w_grad`] + `particle_observation`
+//! (value, analytic gradient, `h`), restructured for speed:
+//!
+//! - **The bell from a table.** `g(a) = 1 / (1 + (k1 a)^k2)` per shape row, with
+//!   `a = |ρ + k3|` (the bell is `g(|ρ + k3|) + k4 ρ`; `g` is smooth for `a ≥ 0`, the
+//!   kink of `|·|` is handled exactly by the sign), is a piecewise cubic Hermite
+//!   interpolant on [`NODES`] uniform intervals over `a ∈ [0, A_MAX]`, with the value
+//!   and derivative of the analytic form at the nodes ([`BellTable`], built once per
+//!   process). Measured against the exact form (test `table_matches_exact_bell`):
+//!   `|Δg| ≤ 3e-9` and `|Δg'| ≤ 4e-6` (relative to `max |g'|`: ≤ 3e-7), i.e. `|Δw| ≤
+//!   3e-9 · wc`, ≈ 1e-8 m/s, five orders below the noise floor `K2` = 2 W (0.08 m/s).
+//!   The derivative is the interpolant's own (`dg/da` of the cubic).
+//! - **The ring's `sin(πρ)`, `cos(πρ)`** by Taylor polynomials about `ρ = 1.5` (the
+//!   ring lives on `1 < ρ < 2`; error < 1e-15), computed for every particle and
+//!   selected, like every other piece: the loop has no data-dependent branch.
+//! - **`∛ζ = ∛h · zi^(−1/3)`**: `∛h` once per update, `zi^(−1/3)` by a
+//!   division-free Newton iteration ([`inv_cbrt`]).
+//! - **Vectorised**: the loop body is branch-free straight-line IEEE arithmetic, so the
+//!   compiler vectorises it; on x86-64 with AVX2 (detected at run time) the same body is
+//!   compiled for 4 lanes. IEEE operations are exactly rounded and no fused
+//!   multiply-add is used (Rust never contracts), so every path gives bit-identical
+//!   results: determinism does not depend on the CPU.
+//!
+//! Domain (what the filter guarantees): `h > 0`, finite inputs, `zi ≥ 1 m` (the filter
+//! floors it at 50 m); `w*` clamped to `[0, 100]` and `ζ` to 4, as in `updraft_models`.
+
+use std::f64::consts::PI;
+use std::sync::OnceLock;
+
+use updraft_models::G_MPS2;
+use updraft_models::updraft::{
+    BELL_ZERO_RHO, MIN_OUTER_RADIUS_M, REFERENCE_SHAPE, WSTAR_MAX_MPS, ZETA_MAX, ZI_MAX_M,
+};
+
+use crate::observation::Aircraft;
+
+/// Intervals per shape row.
+pub const NODES: usize = 1024;
+/// The table covers `a = |ρ + k3| ∈ [0, A_MAX]`: for `ρ < BELL_ZERO_RHO` = 1.2, the
+/// largest `k3` (0.7157) gives `a < 1.92`; beyond, the bell is switched off.
+pub const A_MAX: f64 = 2.0;
+const STEP: f64 = A_MAX / NODES as f64;
+const INV_STEP: f64 = NODES as f64 / A_MAX;
+/// Rows padded to 8 so that the flat index is masked, not bounds-checked.
+const ROWS: usize = 8;
+const LEN: usize = ROWS * NODES;
+
+/// Row boundaries of the shape table (as [`crate::observation`]).
+const ROW_BOUNDS: [f64; 6] = [
+    0.5 * (0.14 + 0.25),
+    0.5 * (0.25 + 0.36),
+    0.5 * (0.36 + 0.47),
+    0.5 * (0.47 + 0.58),
+    0.5 * (0.58 + 0.69),
+    0.5 * (0.69 + 0.80),
+];
+
+/// Cubic coefficients of `g` per interval and row (`g = c0 + t (c1 + t (c2 + t c3))`,
+/// `t ∈ [0, 1)` the position in the interval), and `k3`, `k4` per row.
+pub struct BellTable {
+    coef: Box<[[f64; 4]; LEN]>,
+    k3: [f64; ROWS],
+    k4: [f64; ROWS],
+}
+
+impl std::fmt::Debug for BellTable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "BellTable({ROWS} rows × {NODES} intervals)")
+    }
+}
+
+/// `g(a)` and `g'(a)` of row `row`, exactly (std `powf`).
+pub fn exact_bell_g(row: usize, a: f64) -> (f64, f64) {
+    let [k1, k2, _, _] = REFERENCE_SHAPE[row];
+    let u = k1 * a;
+    if u <= 0.0 {
+        return (1.0, 0.0);
+    }
+    let p = u.powf(k2);
+    let inv = 1.0 / (1.0 + p);
+    // d/da (k1 a)^k2 = k2 k1 (k1 a)^(k2 − 1) = k2 p / a.
+    (inv, -k2 * p / a * inv * inv)
+}
+
+impl BellTable {
+    fn build() -> Self {
+        let mut coef: Box<[[f64; 4]; LEN]> = vec![[0.0; 4]; LEN]
+            .into_boxed_slice()
+            .try_into()
+            .expect("LEN entries");
+        let mut k3 = [0.0; ROWS];
+        let mut k4 = [0.0; ROWS];
+        for (row, shape) in REFERENCE_SHAPE.iter().enumerate() {
+            k3[row] = shape[2];
+            k4[row] = shape[3];
+            for j in 0..NODES {
+                let (g0, d0) = exact_bell_g(row, j as f64 * STEP);
+                let (g1, d1) = exact_bell_g(row, (j + 1) as f64 * STEP);
+                let (d0, d1) = (d0 * STEP, d1 * STEP);
+                coef[row * NODES + j] = [
+                    g0,
+                    d0,
+                    3.0 * (g1 - g0) - 2.0 * d0 - d1,
+                    2.0 * (g0 - g1) + d0 + d1,
+                ];
+            }
+        }
+        // Row 7 (padding) is never selected: `row_index` ≤ 6.
+        BellTable { coef, k3, k4 }
+    }
+
+    /// The process-wide table (built at the first call, ≈ 0.5 ms, 256 KiB).
+    pub fn get() -> &'static BellTable {
+        static TABLE: OnceLock<BellTable> = OnceLock::new();
+        TABLE.get_or_init(BellTable::build)
+    }
+
+    /// `g(a)` and `g'(a)` of row `row` (< 7) from the table; `a ≥ A_MAX` (or NaN) is
+    /// clamped to the last interval (the caller discards it).
+    #[inline(always)]
+    pub fn eval(&self, row: usize, a: f64) -> (f64, f64) {
+        let f = (a * INV_STEP).max(0.0).min(NODES as f64 - 0.5);
+        let i = f as i32;
+        let t = f - i as f64;
+        let c = &self.coef[(row * NODES + i as usize) & (LEN - 1)];
+        let g = c[0] + t * (c[1] + t * (c[2] + t * c[3]));
+        let d = (c[1] + t * (2.0 * c[2] + t * (3.0 * c[3]))) * INV_STEP;
+        (g, d)
+    }
+}
+
+/// `x^(−1/3)` for `x ∈ [1, 1e5]` (the clamped `zi`), to ≈ 1 ulp: a guess from the
+/// high word of the bits (≈ 4 % off), then five Newton steps `y ← y (4 − x y³) / 3`
+/// (no division; the relative error goes `e → −2 e²`: 4e-2 → 3e-3 → 2e-5 → 1e-9 → …).
+#[inline(always)]
+pub fn inv_cbrt(x: f64) -> f64 {
+    let hi = (x.to_bits() >> 32) as u32;
+    // 4/3 · 0x3FF00000 (the exponent bias of the high word), tuned down.
+    let guess = 0x553E_F0FF_u32.wrapping_sub(hi / 3);
+    let mut y = f64::from_bits((guess as u64) << 32);
+    let x3 = x * (1.0 / 3.0);
+    for _ in 0..5 {
+        let y3 = y * y * y;
+        y = y * (4.0 / 3.0 - x3 * y3);
+    }
+    y
+}
+
+/// `sin(πρ)` and `cos(πρ)` for `ρ ∈ [1, 2]` (ρ is clamped to it), by Taylor series of
+/// `cos(πd)` and `sin(πd)`, `d = ρ − 1.5 ∈ [−½, ½]`: `sin(πρ) = −cos(πd)`,
+/// `cos(πρ) = sin(πd)`. Truncation < 4e-15 (terms to x¹⁸ and x¹⁹, |x| ≤ π/2).
+#[inline(always)]
+fn ring_sin_cos(rho: f64) -> (f64, f64) {
+    let d = (rho - 1.5).max(-0.5).min(0.5);
+    let x = PI * d;
+    let x2 = x * x;
+    // cos: Σ (−1)^k x^2k / (2k)!, k = 0..9; sin: x Σ (−1)^k x^2k / (2k+1)!, k = 0..9.
+    const C: [f64; 10] = [
+        1.0,
+        -1.0 / 2.0,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40_320.0,
+        -1.0 / 3_628_800.0,
+        1.0 / 479_001_600.0,
+        -1.0 / 87_178_291_200.0,
+        1.0 / 20_922_789_888_000.0,
+        -1.0 / 6_402_373_705_728_000.0,
+    ];
+    const S: [f64; 10] = [
+        1.0,
+        -1.0 / 6.0,
+        1.0 / 120.0,
+        -1.0 / 5040.0,
+        1.0 / 362_880.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 6_227_020_800.0,
+        -1.0 / 1_307_674_368_000.0,
+        1.0 / 355_687_428_096_000.0,
+        -1.0 / 121_645_100_408_832_000.0,
+    ];
+    let mut c = C[9];
+    let mut s = S[9];
+    for k in (0..9).rev() {
+        c = C[k] + x2 * c;
+        s = S[k] + x2 * s;
+    }
+    (-c, x * s)
+}
+
+/// Per-update constants of the kernel.
+#[derive(Debug, Clone, Copy)]
+struct Consts {
+    a: Aircraft,
+    cbrt_h: f64,
+    inv3h: f64,
+}
+
+/// `k3`, `k4` and the index of the shape row of `s` (branch-free selects: a table
+/// lookup would stop the vectorisation).
+#[inline(always)]
+fn row_consts(s: f64) -> (f64, f64, u32) {
+    let [_, _, mut k3, mut k4] = REFERENCE_SHAPE[0];
+    let mut row = 0u32;
+    for (j, &b) in ROW_BOUNDS.iter().enumerate() {
+        let up = s >= b;
+        k3 = if up { REFERENCE_SHAPE[j + 1][2] } else { k3 };
+        k4 = if up { REFERENCE_SHAPE[j + 1][3] } else { k4 };
+        row += up as u32;
+    }
+    (k3, k4, row)
+}
+
+/// The height terms of one particle: everything that depends on `zi`, `w*` (and the
+/// aircraft's `h`), not on the distance.
+#[derive(Debug, Clone, Copy)]
+struct Height {
+    valid: bool,
+    below_zi: bool,
+    inv_zi: f64,
+    wbar: f64,
+    dwbar_dh: f64,
+    r2: f64,
+    dr2_dh: f64,
+    s: f64,
+    wc: f64,
+    dwc_dh: f64,
+    ring_zeta: bool,
+    swd: f64,
+}
+
+#[inline(always)]
+// max/min (not clamp) on purpose: it maps a NaN to the lower bound, as updraft_models.
+#[allow(clippy::manual_clamp)]
+fn height(c: &Consts, zi_m: f64, wstar_mps: f64, cz_in: Option<f64>) -> (Height, f64) {
+    let h = c.a.h_m;
+    let valid = zi_m > 0.0;
+    let zi = zi_m.max(1.0).min(ZI_MAX_M);
+    let inv_zi = 1.0 / zi;
+    let zeta_raw = h * inv_zi;
+    let below_zi = h < zi;
+    let zeta_in = zeta_raw < ZETA_MAX;
+    let zeta = zeta_raw.min(ZETA_MAX);
+    let wstar = wstar_mps.max(0.0).min(WSTAR_MAX_MPS);
+    // ∛ζ = ∛h · zi^(−1/3); ∛4 where ζ is clamped.
+    let cz = match cz_in {
+        Some(cz) => cz,
+        None => {
+            if zeta_in {
+                c.cbrt_h * inv_cbrt(zi)
+            } else {
+                1.587_401_051_968_199_4
+            }
+        }
+    };
+    let f_r = 1.0 - 0.25 * zeta;
+    let f_w = 1.0 - 1.1 * zeta;
+    let rbar = 0.102 * cz * f_r * zi;
+    let wbar = cz * f_w * wstar;
+    // 1/(3ζ) = zi / (3h).
+    let inv3z = zi * c.inv3h;
+    let drbar_dh = if zeta_in {
+        0.102 * cz * (f_r * inv3z - 0.25)
+    } else {
+        0.0
+    };
+    let dwbar_dh = if zeta_in {
+        wstar * cz * (f_w * inv3z - 1.1) * inv_zi
+    } else {
+        0.0
+    };
+    let floored = rbar <= MIN_OUTER_RADIUS_M;
+    let r2 = rbar.max(MIN_OUTER_RADIUS_M);
+    let dr2_dh = if floored { 0.0 } else { drbar_dh };
+    let small = r2 < 600.0;
+    let s = if small { 0.0011 * r2 + 0.14 } else { 0.8 };
+    let ds_dh = if small { 0.0011 * dr2_dh } else { 0.0 };
+    let inv_q = 3.0 / (1.0 + s + s * s);
+    let wc = wbar * inv_q;
+    let dwc_dh = (dwbar_dh - wc * ((1.0 + 2.0 * s) * ds_dh * (1.0 / 3.0))) * inv_q;
+    let ring_zeta = zeta > 0.5 && zeta <= 0.9;
+    let swd = if ring_zeta { 2.5 * (zeta - 0.5) } else { 0.0 };
+    (
+        Height {
+            valid,
+            below_zi,
+            inv_zi,
+            wbar,
+            dwbar_dh,
+            r2,
+            dr2_dh,
+            s,
+            wc,
+            dwc_dh,
+            ring_zeta,
+            swd,
+        },
+        cz,
+    )
+}
+
+/// Pass 1 of a particle: `r2`, `r`, `∛ζ` and the table position of its bell.
+#[inline(always)]
+fn pass1(c: &Consts, xt: f64, yt: f64, zi_m: f64, wstar_mps: f64) -> (f64, f64, f64, u32, f64) {
+    let (hg, cz) = height(c, zi_m, wstar_mps, None);
+    let dx = c.a.x_m - xt;
+    let dy = c.a.y_m - yt;
+    let r = (dx * dx + dy * dy).sqrt();
+    let rho = r / hg.r2;
+    let (k3, _, row) = row_consts(hg.s);
+    let a = (rho + k3).abs();
+    let f = (a * INV_STEP).max(0.0).min(NODES as f64 - 0.5);
+    let i = f as i32;
+    let frac = f - i as f64;
+    (hg.r2, r, cz, row * NODES as u32 + i as u32, frac)
+}
+
+/// Pass 3 of a particle: `h` and `wc` from the pass-1 results and the bell `g`, `g'`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn pass3(
+    c: &Consts,
+    xt: f64,
+    yt: f64,
+    zi_m: f64,
+    wstar_mps: f64,
+    r: f64,
+    cz: f64,
+    g: f64,
+    dg: f64,
+) -> (f64, f64) {
+    let a = &c.a;
+    let (hg, _) = height(c, zi_m, wstar_mps, Some(cz));
+    let dx = a.x_m - xt;
+    let dy = a.y_m - yt;
+    let inv_r2 = 1.0 / hg.r2;
+    let rho = r * inv_r2;
+    let drho_dh = -rho * inv_r2 * hg.dr2_dh;
+    let (wc, wt) = (hg.wc, hg.wbar);
+
+    // Bell: g(|ρ + k3|) + k4 ρ, clamped at 0, off beyond 1.2 r2 and above zi.
+    let (k3, k4, _) = row_consts(hg.s);
+    let tt = rho + k3;
+    let b = g + k4 * rho;
+    let on = hg.below_zi && rho < BELL_ZERO_RHO && b > 0.0;
+    let ws = if on { b } else { 0.0 };
+    let dg_signed = if tt < 0.0 { -dg } else { dg };
+    let dws_drho = if on { dg_signed + k4 } else { 0.0 };
+
+    // Ring: swd (π/6) sin(πρ) on 1 < ρ < 2 (where it is < 0; r > r1 since s < 1).
+    let (sn, cs) = ring_sin_cos(rho);
+    let ring = hg.ring_zeta && rho > 1.0 && rho < 2.0 && sn < 0.0;
+    let wd = if ring { hg.swd * ((PI / 6.0) * sn) } else { 0.0 };
+    let dwd_drho = if ring {
+        hg.swd * (PI / 6.0) * PI * cs
+    } else {
+        0.0
+    };
+    let dwd_dh_swd = if ring {
+        (PI / 6.0) * sn * 2.5 * hg.inv_zi
+    } else {
+        0.0
+    };
+
+    let w = ws * wc + wd * wt;
+    let dwdr = (dws_drho * wc + dwd_drho * wt) * inv_r2;
+    let dwdh = dws_drho * drho_dh * wc
+        + ws * hg.dwc_dh
+        + (dwd_drho * drho_dh + dwd_dh_swd) * wt
+        + wd * hg.dwbar_dh;
+    // ∂w/∂x = ∂w/∂r · dx/r (0 at the centre, by symmetry).
+    let radial = if r > 0.0 { dwdr / r } else { 0.0 };
+    let along = radial * (dx * a.vx_mps + dy * a.vy_mps) + dwdh * a.hdot_mps;
+    let hpred = a.mass_kg * (G_MPS2 * w - (a.hdot_mps - w) * along);
+    if hg.valid {
+        (hpred, wc)
+    } else {
+        (0.0, 0.0)
+    }
+}
+
+/// Work columns of [`reference_batch`], allocated once (length ≥ N).
+#[derive(Debug, Clone)]
+pub struct Scratch {
+    r: Vec<f64>,
+    cz: Vec<f64>,
+    pos: Vec<u32>,
+    frac: Vec<f64>,
+    g: Vec<f64>,
+    dg: Vec<f64>,
+}
+
+impl Scratch {
+    /// Columns for `n` particles.
+    pub fn new(n: usize) -> Self {
+        Scratch {
+            r: vec![0.0; n],
+            cz: vec![0.0; n],
+            pos: vec![0; n],
+            frac: vec![0.0; n],
+            g: vec![0.0; n],
+            dg: vec![0.0; n],
+        }
+    }
+}
+
+/// Output columns of [`reference_batch`].
+#[derive(Debug)]
+pub struct Outputs<'a> {
+    /// Predicted Ėa, W.
+    pub hpred: &'a mut [f64],
+    /// Outer radius r2 at the aircraft's height, m.
+    pub r2: &'a mut [f64],
+    /// Centre updraft wc at the aircraft's height, m/s.
+    pub wc: &'a mut [f64],
+}
+
+/// The three passes: the vectorisable height and distance terms, the table lookups
+/// (a gather, scalar), the vectorisable rest.
+#[inline(always)]
+fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc: &mut Scratch) {
+    let n = out.hpred.len();
+    let [x, y, zi, ws] = cols.map(|v| &v[..n]);
+    let (hp, r2, wc) = (&mut out.hpred[..n], &mut out.r2[..n], &mut out.wc[..n]);
+    let (r, cz, pos, frac) = (
+        &mut sc.r[..n],
+        &mut sc.cz[..n],
+        &mut sc.pos[..n],
+        &mut sc.frac[..n],
+    );
+    for i in 0..n {
+        let (a, b, c_, d, e) = pass1(c, x[i], y[i], zi[i], ws[i]);
+        r2[i] = a;
+        r[i] = b;
+        cz[i] = c_;
+        pos[i] = d;
+        frac[i] = e;
+    }
+    let (g, dg) = (&mut sc.g[..n], &mut sc.dg[..n]);
+    for i in 0..n {
+        let co = &t.coef[pos[i] as usize & (LEN - 1)];
+        let tt = frac[i];
+        g[i] = co[0] + tt * (co[1] + tt * (co[2] + tt * co[3]));
+        dg[i] = (co[1] + tt * (2.0 * co[2] + tt * (3.0 * co[3]))) * INV_STEP;
+    }
+    for i in 0..n {
+        let (h, w) = pass3(c, x[i], y[i], zi[i], ws[i], r[i], cz[i], g[i], dg[i]);
+        hp[i] = h;
+        wc[i] = w;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn body_avx2(
+    t: &BellTable,
+    c: &Consts,
+    cols: [&[f64]; 4],
+    out: &mut Outputs<'_>,
+    sc: &mut Scratch,
+) {
+    body(t, c, cols, out, sc)
+}
+
+fn consts(a: &Aircraft) -> Consts {
+    Consts {
+        a: *a,
+        cbrt_h: a.h_m.cbrt(),
+        inv3h: 1.0 / (3.0 * a.h_m),
+    }
+}
+
+/// `(h, r2, wc)` of every particle (columns `x`, `y`, `zi`, `w*`, and `sc`, at least as
+/// long as the outputs) for the aircraft `a` (`h_m > 0`).
+pub fn reference_batch(
+    t: &BellTable,
+    a: &Aircraft,
+    cols: [&[f64]; 4],
+    mut out: Outputs<'_>,
+    sc: &mut Scratch,
+) {
+    let c = consts(a);
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available (checked just above).
+        unsafe { body_avx2(t, &c, cols, &mut out, sc) };
+        return;
+    }
+    body(t, &c, cols, &mut out, sc)
+}
+
+/// The portable path of [`reference_batch`] (no run-time dispatch), for the test that
+/// both paths agree bit for bit.
+pub fn reference_batch_portable(
+    t: &BellTable,
+    a: &Aircraft,
+    cols: [&[f64]; 4],
+    mut out: Outputs<'_>,
+    sc: &mut Scratch,
+) {
+    body(t, &consts(a), cols, &mut out, sc)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_matches_exact_bell() {
+        let t = BellTable::get();
+        let (mut eg, mut ed, mut dmax) = (0.0f64, 0.0f64, 0.0f64);
+        for row in 0..7 {
+            for i in 0..=200_000 {
+                let a = 1.95 * i as f64 / 200_000.0;
+                let (g, d) = t.eval(row, a);
+                let (ge, de) = exact_bell_g(row, a);
+                eg = eg.max((g - ge).abs());
+                ed = ed.max((d - de).abs());
+                dmax = dmax.max(de.abs());
+            }
+        }
+        eprintln!("table: |Δg| ≤ {eg:e}, |Δg'| ≤ {ed:e} (max |g'| {dmax})");
+        assert!(eg < 4e-9, "value {eg:e}");
+        assert!(ed < 6e-6 && ed / dmax < 1e-6, "derivative {ed:e}");
+    }
+
+    #[test]
+    fn inv_cbrt_and_ring_are_accurate() {
+        let mut e = 0.0f64;
+        for i in 0..=100_000 {
+            let x = 1.0 * (1e5f64).powf(i as f64 / 100_000.0);
+            let want = 1.0 / x.cbrt();
+            e = e.max(((inv_cbrt(x) - want) / want).abs());
+        }
+        assert!(e < 1e-15, "inv_cbrt {e:e}");
+        let (mut es, mut ec) = (0.0f64, 0.0f64);
+        for i in 0..=10_000 {
+            let rho = 1.0 + i as f64 / 10_000.0;
+            let (s, c) = ring_sin_cos(rho);
+            es = es.max((s - (PI * rho).sin()).abs());
+            ec = ec.max((c - (PI * rho).cos()).abs());
+        }
+        assert!(es < 4e-15 && ec < 4e-15, "ring {es:e} {ec:e}");
+    }
+}
