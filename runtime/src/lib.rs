@@ -10,7 +10,8 @@
 //! - [`event_loop`]: the one blocking wait (WaitSet on the process's wake-up event
 //!   service), ended in order by SIGINT/SIGTERM or a shutdown request;
 //! - [`health`]: the once-per-sim-second [`updraft_interfaces::Health`] message;
-//! - [`component`]: the process names and the data graph between them.
+//! - [`component`]: the process names and the data graph between them;
+//! - [`realtime`]: `SCHED_FIFO` and locked memory for the realtime clock.
 //!
 //! The per-component main loops live in the `updraft` binary (`src/process`), the one
 //! crate that depends on every core.
@@ -21,6 +22,7 @@ pub mod event_loop;
 pub mod health;
 pub mod lockstep;
 pub mod progress;
+pub mod realtime;
 pub mod stats;
 
 pub use bus::{

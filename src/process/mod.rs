@@ -23,7 +23,7 @@ use updraft_interfaces::{Health, Scenario, TickAck, topics};
 use updraft_runtime::health::{Counters, HealthReporter, state};
 use updraft_runtime::{
     AckGate, AckIn, AckOut, Bus, ClockMode, ComponentId, EventLoop, Exit, Flow, GateState, Out,
-    RuntimeError, Waker, topic_index, wake_id,
+    RuntimeError, Waker, realtime, topic_index, wake_id,
 };
 
 /// Everything a component process is started with.
@@ -51,6 +51,9 @@ pub enum Ending {
 
 /// Runs the component `id` until the run ends.
 pub fn run(id: ComponentId, cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
+    if cfg.clock == ClockMode::Realtime {
+        enter_realtime_scheduling(id);
+    }
     match id {
         ComponentId::SimPlant => plant::run(cfg),
         ComponentId::SensorBridge => sensor::run(cfg),
@@ -58,6 +61,18 @@ pub fn run(id: ComponentId, cfg: &ProcessConfig) -> Result<Ending, RuntimeError>
         ComponentId::ThermalRapf => filter::run(cfg),
         ComponentId::SoaringGuidance => guidance::run(cfg),
         ComponentId::FlightRecorder => recorder::run(cfg),
+    }
+}
+
+/// Realtime clock: puts this process's thread in its `SCHED_FIFO` class
+/// ([`realtime::fifo_priority`]) so machine load cannot delay a tick or its answer.
+/// Before any port exists, so threads iceoryx2 may start inherit it. A refusal is a
+/// note, not a failure: the run goes on with the normal scheduler and its on-time
+/// figures show the difference.
+fn enter_realtime_scheduling(id: ComponentId) {
+    match realtime::enter_fifo(realtime::fifo_priority(id)) {
+        realtime::Scheduling::Fifo(p) => eprintln!("{id}: realtime: SCHED_FIFO priority {p}"),
+        refused => eprintln!("note: {id}: realtime: {refused}"),
     }
 }
 

@@ -23,7 +23,7 @@ use updraft_runtime::health::{Counters, HealthReporter, state};
 use updraft_runtime::lockstep::RECORDER_WAKE_EVERY_TICKS;
 use updraft_runtime::{
     AckIn, Barrier, ClockMode, ComponentId, EventLoop, Exit, Flow, In, Out, RuntimeError, Waker,
-    Wakeup, topic_index, wake_id,
+    Wakeup, realtime, topic_index, wake_id,
 };
 use updraft_sim_plant::{EndReason, Plant};
 
@@ -258,6 +258,9 @@ impl PlantShell {
             // ticks start on time. This is the clock itself, not a polling loop.
             std::thread::sleep(due - now);
             now = Instant::now();
+            // What arrived during the sleep arrived before the tick: take it, or an
+            // answer that was in time would be counted missing now and late later.
+            self.drain()?;
         }
         if now >= due {
             let lateness = now - due;
@@ -357,6 +360,14 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         recorder_poked_for: None,
     };
     let wake = bus.wake_listener(me.name())?;
+    if cfg.clock == ClockMode::Realtime {
+        // Every port is mapped by now: keep it all resident so no tick waits on a
+        // page fault. A refusal is a note; the on-time figures show any cost.
+        match realtime::lock_memory() {
+            realtime::MemoryLock::Locked => eprintln!("sim-plant: realtime: memory locked"),
+            refused => eprintln!("note: sim-plant: realtime: {refused}"),
+        }
+    }
     bus.waker("run")?.notify(wake_id::READY)?;
     let event_loop = EventLoop::new(wake);
     let exit = event_loop.run(|w| shell.step(w))?;

@@ -10,8 +10,10 @@
 //!   interpolant on [`NODES`] uniform intervals over `a ∈ [0, A_MAX]`, with the value
 //!   and derivative of the analytic form at the nodes ([`BellTable`], built once per
 //!   process). Measured against the exact form (test `table_matches_exact_bell`):
-//!   `|Δg| ≤ 3e-9` and `|Δg'| ≤ 4e-6` (relative to `max |g'|`: ≤ 3e-7), i.e. `|Δw| ≤
-//!   3e-9 · wc`, ≈ 1e-8 m/s, five orders below the noise floor `K2` = 2 W (0.08 m/s).
+//!   `|Δg| ≤ 3.2e-9` and `|Δg'| ≤ 5.7e-6` (`max |g'|` = 6.6: 8.5e-7 relative), i.e.
+//!   `|Δw| ≤ 3.2e-9 · wc`, ≈ 1e-8 m/s, seven orders below the noise floor `K2` = 2 W
+//!   (0.08 m/s). The predicted Ėa agrees with the exact one-particle path to 7.6e-8 of
+//!   `m g wc + 1 W` (test `batch_matches_exact_observation_and_paths_agree`).
 //!   The derivative is the interpolant's own (`dg/da` of the cubic).
 //! - **The ring's `sin(πρ)`, `cos(πρ)`** by Taylor polynomials about `ρ = 1.5` (the
 //!   ring lives on `1 < ρ < 2`; error < 1e-15), computed for every particle and
@@ -59,11 +61,9 @@ const ROW_BOUNDS: [f64; 6] = [
 ];
 
 /// Cubic coefficients of `g` per interval and row (`g = c0 + t (c1 + t (c2 + t c3))`,
-/// `t ∈ [0, 1)` the position in the interval), and `k3`, `k4` per row.
+/// `t ∈ [0, 1)` the position in the interval).
 pub struct BellTable {
     coef: Box<[[f64; 4]; LEN]>,
-    k3: [f64; ROWS],
-    k4: [f64; ROWS],
 }
 
 impl std::fmt::Debug for BellTable {
@@ -91,11 +91,7 @@ impl BellTable {
             .into_boxed_slice()
             .try_into()
             .expect("LEN entries");
-        let mut k3 = [0.0; ROWS];
-        let mut k4 = [0.0; ROWS];
-        for (row, shape) in REFERENCE_SHAPE.iter().enumerate() {
-            k3[row] = shape[2];
-            k4[row] = shape[3];
+        for row in 0..REFERENCE_SHAPE.len() {
             for j in 0..NODES {
                 let (g0, d0) = exact_bell_g(row, j as f64 * STEP);
                 let (g1, d1) = exact_bell_g(row, (j + 1) as f64 * STEP);
@@ -109,7 +105,7 @@ impl BellTable {
             }
         }
         // Row 7 (padding) is never selected: `row_index` ≤ 6.
-        BellTable { coef, k3, k4 }
+        BellTable { coef }
     }
 
     /// The process-wide table (built at the first call, ≈ 0.5 ms, 256 KiB).
@@ -144,7 +140,7 @@ pub fn inv_cbrt(x: f64) -> f64 {
     let x3 = x * (1.0 / 3.0);
     for _ in 0..5 {
         let y3 = y * y * y;
-        y = y * (4.0 / 3.0 - x3 * y3);
+        y *= 4.0 / 3.0 - x3 * y3;
     }
     y
 }
@@ -153,6 +149,8 @@ pub fn inv_cbrt(x: f64) -> f64 {
 /// `cos(πd)` and `sin(πd)`, `d = ρ − 1.5 ∈ [−½, ½]`: `sin(πρ) = −cos(πd)`,
 /// `cos(πρ) = sin(πd)`. Truncation < 4e-15 (terms to x¹⁸ and x¹⁹, |x| ≤ π/2).
 #[inline(always)]
+// max/min (not clamp): a NaN maps to the lower bound, never panics.
+#[allow(clippy::manual_clamp)]
 fn ring_sin_cos(rho: f64) -> (f64, f64) {
     let d = (rho - 1.5).max(-0.5).min(0.5);
     let x = PI * d;
@@ -353,7 +351,11 @@ fn pass3(
     // Ring: swd (π/6) sin(πρ) on 1 < ρ < 2 (where it is < 0; r > r1 since s < 1).
     let (sn, cs) = ring_sin_cos(rho);
     let ring = hg.ring_zeta && rho > 1.0 && rho < 2.0 && sn < 0.0;
-    let wd = if ring { hg.swd * ((PI / 6.0) * sn) } else { 0.0 };
+    let wd = if ring {
+        hg.swd * ((PI / 6.0) * sn)
+    } else {
+        0.0
+    };
     let dwd_drho = if ring {
         hg.swd * (PI / 6.0) * PI * cs
     } else {
@@ -375,11 +377,7 @@ fn pass3(
     let radial = if r > 0.0 { dwdr / r } else { 0.0 };
     let along = radial * (dx * a.vx_mps + dy * a.vy_mps) + dwdh * a.hdot_mps;
     let hpred = a.mass_kg * (G_MPS2 * w - (a.hdot_mps - w) * along);
-    if hg.valid {
-        (hpred, wc)
-    } else {
-        (0.0, 0.0)
-    }
+    if hg.valid { (hpred, wc) } else { (0.0, 0.0) }
 }
 
 /// Work columns of [`reference_batch`], allocated once (length ≥ N).
@@ -544,5 +542,100 @@ mod tests {
             ec = ec.max((c - (PI * rho).cos()).abs());
         }
         assert!(es < 4e-15 && ec < 4e-15, "ring {es:e} {ec:e}");
+    }
+
+    /// The batch against the exact one-particle path (`particle_observation`, itself
+    /// tested against `updraft_models`), over the bell, the ring (0.5 < ζ ≤ 0.9),
+    /// above zi and far away; and the dispatched path against the portable one, bit
+    /// for bit.
+    #[test]
+    fn batch_matches_exact_observation_and_paths_agree() {
+        use crate::observation::particle_observation;
+        use rand::{RngExt, SeedableRng};
+        use updraft_models::updraft::UpdraftModel;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let n = 4001;
+        let t = BellTable::get();
+        let (mut eh, mut er2, mut ewc) = (0.0f64, 0.0f64, 0.0f64);
+        let mut ring_cases = 0;
+        for case in 0..40 {
+            let a = Aircraft {
+                x_m: 10.0,
+                y_m: -20.0,
+                h_m: [300.0, 900.0, 1100.0, 60.0, 2500.0][case % 5],
+                vx_mps: 11.0,
+                vy_mps: -3.0,
+                hdot_mps: [1.5, -0.8, 0.0, 3.0][case % 4],
+                mass_kg: 2.5,
+            };
+            let mut cols: [Vec<f64>; 4] = std::array::from_fn(|_| vec![0.0; n]);
+            for i in 0..n {
+                let scale = [30.0, 150.0, 600.0][i % 3];
+                cols[0][i] = a.x_m + scale * (2.0 * rng.random::<f64>() - 1.0);
+                cols[1][i] = a.y_m + scale * (2.0 * rng.random::<f64>() - 1.0);
+                cols[2][i] = 50.0 + 2950.0 * rng.random::<f64>();
+                cols[3][i] = 0.05 + 5.0 * rng.random::<f64>();
+            }
+            cols[0][0] = a.x_m; // the centre itself
+            cols[1][0] = a.y_m;
+            let mut out: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; n]);
+            let mut out2 = out.clone();
+            let mut sc = Scratch::new(n);
+            let c = [&cols[0][..], &cols[1][..], &cols[2][..], &cols[3][..]];
+            let [o0, o1, o2] = &mut out;
+            reference_batch(
+                t,
+                &a,
+                c,
+                Outputs {
+                    hpred: o0,
+                    r2: o1,
+                    wc: o2,
+                },
+                &mut sc,
+            );
+            let [p0, p1, p2] = &mut out2;
+            reference_batch_portable(
+                t,
+                &a,
+                c,
+                Outputs {
+                    hpred: p0,
+                    r2: p1,
+                    wc: p2,
+                },
+                &mut sc,
+            );
+            for k in 0..3 {
+                for i in 0..n {
+                    assert_eq!(out[k][i].to_bits(), out2[k][i].to_bits(), "paths differ");
+                }
+            }
+            for i in 0..n {
+                let (h, r2, wc) = particle_observation(
+                    UpdraftModel::AllenReference,
+                    &a,
+                    cols[0][i],
+                    cols[1][i],
+                    cols[2][i],
+                    cols[3][i],
+                );
+                let zeta = a.h_m / cols[2][i];
+                if zeta > 0.5 && zeta <= 0.9 && h != 0.0 {
+                    ring_cases += 1;
+                }
+                // Relative to the thermal's scale m g wc (plus 1 W: far away h → 0).
+                let scale = a.mass_kg * G_MPS2 * wc.abs() + 1.0;
+                eh = eh.max((out[0][i] - h).abs() / scale);
+                er2 = er2.max(((out[1][i] - r2) / r2).abs());
+                ewc = ewc.max((out[2][i] - wc).abs() / (wc.abs() + 1e-3));
+            }
+        }
+        eprintln!(
+            "batch vs exact: h {eh:e} (of m g wc + 1 W), r2 {er2:e}, wc {ewc:e}; ring cases {ring_cases}"
+        );
+        assert!(ring_cases > 1000, "ring not exercised: {ring_cases}");
+        assert!(eh < 1e-6, "h {eh:e}");
+        assert!(er2 < 1e-13 && ewc < 1e-11, "r2 {er2:e} wc {ewc:e}");
     }
 }

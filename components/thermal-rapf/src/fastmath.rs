@@ -77,8 +77,11 @@ pub fn exp(y: f64) -> f64 {
     let q = |k: usize| F[k] + r * F[k + 1];
     let p =
         ((q(0) + r2 * q(2)) + r4 * (q(4) + r2 * q(6))) + r8 * ((q(8) + r2 * q(10)) + r4 * q(12));
-    // 2^k with k in [−1022, 1022]: a valid normal exponent.
-    let scale = f64::from_bits(((k as i64 + 1023) as u64) << 52);
+    // 2^k with k in [−1021, 1021]: a valid normal exponent. The low bits of
+    // `y / ln 2 + SHIFTER` hold k + 2⁵¹; shifted by 52 only (k + 1023) mod 2¹² stays:
+    // no float-to-integer conversion, so the loops around this vectorise.
+    let kb = (y * (1.0 / LN_2) + SHIFTER).to_bits();
+    let scale = f64::from_bits(kb.wrapping_add(1023) << 52);
     p * scale
 }
 

@@ -31,7 +31,8 @@
 //!    weights (`xT`, `yT` advance with the old drift), and copies of a resampled particle
 //!    now get independent drift noise.
 //! 3. **Weigh**: Gaussian likelihood of the block Ėa given each particle (see
-//!    [`crate::observation`], gradient term included), normalised without a per-particle
+//!    [`crate::observation`], gradient term included; for the reference model the whole
+//!    set at once, [`crate::batch`]: tabulated bell, vectorised), normalised without a per-particle
 //!    logarithm ([`crate::resample::normalise_exp`]; likelihoods below 1e-30 of the best
 //!    are set to 0, see [`crate::resample::LOG_WEIGHT_FLOOR`]). **Noise scale**
 //!    (`filter.noise_scale`): `measurement` (default) takes `σ = K1 |z| + K2` from the
@@ -787,32 +788,21 @@ impl ThermalFilter {
             }
         }
         let p = &mut self.p;
-        let (x, y, u, v, zi, ws) = (
-            &mut p.x[..n],
-            &mut p.y[..n],
-            &mut p.u[..n],
-            &mut p.v[..n],
-            &mut p.zi[..n],
-            &mut p.ws[..n],
+        regularize::jitter_all(
+            &lt,
+            eps,
+            [
+                &mut p.x[..n],
+                &mut p.y[..n],
+                &mut p.u[..n],
+                &mut p.v[..n],
+                &mut p.zi[..n],
+                &mut p.ws[..n],
+            ],
+            MAX_DRIFT_SPEED_MPS,
+            ZI_FLOOR_M,
+            WSTAR_FLOOR_MPS,
         );
-        for (i, e) in eps.chunks_exact(NX).enumerate().take(n) {
-            let e: &[f64; NX] = e.try_into().expect("chunks of NX");
-            let j = |r: usize| {
-                let mut s = 0.0;
-                for c in 0..=r {
-                    s += lt[r][c] * e[c];
-                }
-                s
-            };
-            x[i] += j(0);
-            y[i] += j(1);
-            let (mut a, mut b) = (u[i] + j(2), v[i] + j(3));
-            cap_drift(&mut a, &mut b);
-            u[i] = a;
-            v[i] = b;
-            zi[i] = reflect_above(zi[i] + j(4), ZI_FLOOR_M);
-            ws[i] = reflect_above(ws[i] + j(5), WSTAR_FLOOR_MPS);
-        }
     }
 
     /// The particle cloud, decimated to at most `max` particles (every ⌈N/max⌉-th),

@@ -24,6 +24,31 @@
 //! [`ThermalFilter::new`], an update allocates nothing (tested with a counting global
 //! allocator) and costs O(N).
 
+/// `$vis fn $name(args) -> ret { body }`, whose body is compiled twice: for the
+/// baseline target and for AVX2, chosen at run time (`is_x86_feature_detected!`,
+/// cached). The body is plain IEEE arithmetic without fused multiply-add, so both
+/// give bit-identical results; AVX2 only lets the compiler use 4-wide vectors.
+macro_rules! multiversion {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        $(#[$m])* $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[inline(always)]
+            fn inner($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    inner($($arg),*)
+                }
+                if std::is_x86_feature_detected!("avx2") {
+                    // SAFETY: AVX2 is available (checked just above).
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            inner($($arg),*)
+        }
+    };
+}
+
 pub mod batch;
 pub mod bench;
 pub mod fastmath;

@@ -48,6 +48,7 @@ fn lanes_sum(acc: [f64; LANES]) -> f64 {
 }
 
 /// `Σ xᵢ`, in [`LANES`] partial sums (a fixed order: deterministic).
+#[inline(always)]
 pub fn sum(x: &[f64]) -> f64 {
     let mut acc = [0.0; LANES];
     let c = x.chunks_exact(LANES);
@@ -64,6 +65,7 @@ pub fn sum(x: &[f64]) -> f64 {
 }
 
 /// `Σ wᵢ xᵢ`.
+#[inline(always)]
 fn wsum(w: &[f64], x: &[f64]) -> f64 {
     let x = &x[..w.len()];
     let mut acc = [0.0; LANES];
@@ -81,6 +83,7 @@ fn wsum(w: &[f64], x: &[f64]) -> f64 {
 }
 
 /// `Σ wᵢ (aᵢ − ma)(bᵢ − mb)`.
+#[inline(always)]
 fn wcov(w: &[f64], a: &[f64], ma: f64, b: &[f64], mb: f64) -> f64 {
     let (a, b) = (&a[..w.len()], &b[..w.len()]);
     let mut acc = [0.0; LANES];
@@ -101,12 +104,13 @@ fn wcov(w: &[f64], a: &[f64], ma: f64, b: &[f64], mb: f64) -> f64 {
     lanes_sum(acc)
 }
 
+multiversion! {
 /// Weighted moments of `cols[k][i]` (state `k` of particle `i`) and of three extra
 /// per-particle quantities, weights `w` (normalised or not). Two passes (means, then
 /// centred products) for accuracy, each a set of short vectorisable reductions over
 /// contiguous columns.
 pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Moments {
-    let wtot = w.iter().sum::<f64>();
+    let wtot = sum(w);
     let inv = if wtot > 0.0 { 1.0 / wtot } else { 0.0 };
     let mut mean = Vector6::zeros();
     for k in 0..NX {
@@ -126,6 +130,7 @@ pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Mo
         extra_mean: extra.map(|e| wsum(w, e) * inv),
         sum_w2: wsum(w, w) * inv * inv,
     }
+}
 }
 
 /// Weighted mean and covariance of a struct-of-arrays particle set
@@ -202,4 +207,49 @@ pub fn jitter(x: &mut [f64; NX], h: f64, d: &Matrix6<f64>, eps: &[f64; NX]) {
         }
         x[r] += h * s;
     }
+}
+
+multiversion! {
+/// `x += L ε` for every particle (`l` lower triangular as rows, `eps` six standard
+/// normals per particle, particle-major), then the drift speed capped at `max_speed`
+/// by scaling and `zi`, `w*` reflected above their floors. Branch-free, vectorised.
+#[allow(clippy::too_many_arguments)]
+pub fn jitter_all(
+    l: &[[f64; NX]; NX],
+    eps: &[f64],
+    cols: [&mut [f64]; NX],
+    max_speed: f64,
+    zi_floor: f64,
+    ws_floor: f64,
+) {
+    let [x, y, u, v, zi, ws] = cols;
+    let n = x.len();
+    let (y, u, v, zi, ws) = (&mut y[..n], &mut u[..n], &mut v[..n], &mut zi[..n], &mut ws[..n]);
+    let eps = &eps[..NX * n];
+    for i in 0..n {
+        let e = &eps[NX * i..NX * i + NX];
+        let j = |r: usize| {
+            let mut s = 0.0;
+            for c in 0..=r {
+                s += l[r][c] * e[c];
+            }
+            s
+        };
+        x[i] += j(0);
+        y[i] += j(1);
+        let (a, b) = (u[i] + j(2), v[i] + j(3));
+        let s2 = a * a + b * b;
+        let k = if s2 > max_speed * max_speed {
+            max_speed / s2.sqrt()
+        } else {
+            1.0
+        };
+        u[i] = a * k;
+        v[i] = b * k;
+        let z = zi[i] + j(4);
+        zi[i] = if z < zi_floor { (2.0 * zi_floor - z).max(zi_floor) } else { z };
+        let w = ws[i] + j(5);
+        ws[i] = if w < ws_floor { (2.0 * ws_floor - w).max(ws_floor) } else { w };
+    }
+}
 }

@@ -57,34 +57,55 @@ pub fn normalise(a: &[f64], s: &[f64], w: &mut [f64]) -> Option<f64> {
     Some(m + sum.ln())
 }
 
+multiversion! {
 /// [`normalise`] with every scale factor 1: likelihood `exp(a[i])`. Returns
-/// `ln Σ exp(a)`, or `None` when no entry is finite (`w` left uniform).
+/// `ln Σ exp(a)`, or `None` when no entry is finite (`w` left uniform). Branch-free
+/// loops with four partial maxima and sums (a fixed order: deterministic), vectorised.
 pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> {
     debug_assert!(a.len() == w.len());
-    let mut m = f64::NEG_INFINITY;
-    for &ai in a {
-        if ai > m {
-            m = ai;
+    let n = w.len();
+    let a = &a[..n];
+    let mut mx = [f64::NEG_INFINITY; 4];
+    let chunks = a.chunks_exact(4);
+    for &ai in chunks.remainder() {
+        // NaN compares false: ignored.
+        mx[0] = if ai > mx[0] { ai } else { mx[0] };
+    }
+    for c in chunks {
+        for l in 0..4 {
+            mx[l] = if c[l] > mx[l] { c[l] } else { mx[l] };
         }
     }
-    let n = w.len();
+    let m01 = if mx[1] > mx[0] { mx[1] } else { mx[0] };
+    let m23 = if mx[3] > mx[2] { mx[3] } else { mx[2] };
+    let m = if m23 > m01 { m23 } else { m01 };
     if !m.is_finite() || n == 0 {
         w.fill(1.0 / n.max(1) as f64);
         return None;
     }
-    let mut sum = 0.0;
-    for (wi, &ai) in w.iter_mut().zip(a) {
-        // exp of a non-positive number, inlined (`fastmath`); below the floor (NaN and
-        // −∞ too) 0, see [`LOG_WEIGHT_FLOOR`].
-        let d = ai - m;
-        let l = if d > LOG_WEIGHT_FLOOR {
-            crate::fastmath::exp(d)
-        } else {
-            0.0
-        };
-        *wi = l;
-        sum += l;
+    let mut acc = [0.0; 4];
+    let mut wc = w.chunks_exact_mut(4);
+    let ac = a.chunks_exact(4);
+    let ar = ac.remainder();
+    for (wc, ac) in (&mut wc).zip(ac) {
+        for l in 0..4 {
+            // exp of a non-positive number, inlined (`fastmath`); below the floor (NaN
+            // and −∞ too) 0, see [`LOG_WEIGHT_FLOOR`].
+            let d = ac[l] - m;
+            let e = crate::fastmath::exp(d);
+            let v = if d > LOG_WEIGHT_FLOOR { e } else { 0.0 };
+            wc[l] = v;
+            acc[l] += v;
+        }
     }
+    for (wi, &ai) in wc.into_remainder().iter_mut().zip(ar) {
+        let d = ai - m;
+        let e = crate::fastmath::exp(d);
+        let v = if d > LOG_WEIGHT_FLOOR { e } else { 0.0 };
+        *wi = v;
+        acc[0] += v;
+    }
+    let sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     if !(sum > 0.0 && sum.is_finite()) {
         w.fill(1.0 / n as f64);
         return None;
@@ -94,6 +115,7 @@ pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> {
         *wi *= inv;
     }
     Some(m + sum.ln())
+}
 }
 
 /// Effective sample size `1 / Σ w²` of normalised weights.
