@@ -323,7 +323,7 @@ impl ThermalFilter {
             ),
             lock_trust: finite_or(config.lock_trust, d.lock_trust).clamp(0.0, 1.0),
             rng: Pcg64Mcg::seed_from_u64(seed),
-            // The four normal streams: seeds derived from the filter seed by a fixed
+            // The normal generator's four seeds: derived from the filter seed by a fixed
             // odd-constant offset per lane (splitmix-like; any distinct seeds do).
             gauss: Gauss::new(std::array::from_fn(|k| {
                 seed ^ (0x9E37_79B9_7F4A_7C15u64.wrapping_mul(k as u64 + 1))
@@ -788,7 +788,7 @@ impl ThermalFilter {
             }
         }
         let p = &mut self.p;
-        regularize::jitter_all(
+        regularize::jitter_columns(
             &lt,
             eps,
             [

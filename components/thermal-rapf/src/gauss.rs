@@ -1,40 +1,58 @@
-//! Bulk standard-normal draws for the hot path: a 128-layer ziggurat (Marsaglia &
-//! Tsang, *The Ziggurat Method for Generating Random Variables*, 2000) fed by four
-//! interleaved `Pcg64Mcg` streams, two normals per `u64`.
+//! Bulk standard-normal draws for the hot path: a 256-layer ziggurat (Marsaglia &
+//! Tsang, *The Ziggurat Method for Generating Random Variables*, 2000) fed by eight
+//! xoshiro256++ lanes (Blackman & Vigna, 2018) held as a struct of arrays, two normals
+//! per `u64`.
 //!
-//! Why not `rand_distr::StandardNormal` (itself a ziggurat): it spends one `u64` of a
-//! single stream per normal, and a PCG-64 step is a serial 128-bit multiply (≈ 1.1 ns
-//! here), so at ≈ 8 normals per particle the draws alone cost ≈ 15 µs of a 600-particle
-//! update. Filling a buffer from four independent streams lets the multiplies overlap,
-//! and each 32-bit half of a `u64` is one ziggurat draw (7 bits layer, 1 bit sign, 24
-//! bits abscissa). 24 bits of resolution within a layer (steps of ≤ 2⁻²⁴ · 3.7) are far
-//! below anything the filter can resolve. The rare slow path (≈ 1.2 %: wedge or tail)
-//! takes its uniforms from the first stream at full 53-bit precision.
+//! Why: a normal is drawn ≈ 8 times per particle per update, so the generator is a
+//! third of the update if it is serial. `rand_distr::StandardNormal` spends one `u64`
+//! of one PCG-64 stream per normal (a serial 128-bit multiply, ≈ 1.1 ns) and branches
+//! on the layer test and the sign. Here (a) the eight lanes step together with
+//! shifts, xors and adds only, which the compiler turns into two 4-wide AVX2 vectors
+//! per state word (`multiversion!`, run-time dispatch; plain integer arithmetic, so
+//! both builds give identical bits); (b) each 32-bit half of a `u64` is one ziggurat
+//! draw (8 bits layer, 1 bit sign, 23 bits abscissa: steps of ≤ 2⁻²³ · 3.9 within a
+//! layer, far below anything the filter resolves), taken branch-free; (c) the rare
+//! slow draws (≈ 0.6 % with 256 layers: wedge or tail) are only *listed* in the fast
+//! pass (a branch-free append) and fixed up afterwards, from their own bits (the wedge
+//! and tail tests need the drawn layer and abscissa, or the law would be wrong) and,
+//! for their extra uniforms, a separate serial stream at full 53-bit precision.
 //!
 //! The draws are exact standard normals up to that resolution (the tests check the
-//! moments and the tail mass). Deterministic: the same seed gives the same sequence.
+//! moments and the tail mass). Deterministic: the same seeds give the same sequence.
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
 /// Number of ziggurat layers.
-const LAYERS: usize = 128;
-/// Right edge of the base layer's rectangle (start of the tail), for 128 layers.
-const R: f64 = 3.442_619_855_899;
-/// Area of every layer, for 128 layers.
-const V: f64 = 9.912_563_035_262_17e-3;
+const LAYERS: usize = 256;
+/// Right edge of the base layer's rectangle (start of the tail), for 256 layers.
+const R: f64 = 3.654_152_885_361_009;
+/// Area of every layer, for 256 layers.
+const V: f64 = 4.928_673_233_99e-3;
+/// Bits of abscissa per 32-bit draw (32 − 8 layer bits − 1 sign bit).
+const ABSCISSA_BITS: u32 = 23;
+/// Number of generator lanes stepped together.
+const LANES: usize = 8;
+/// Normals per block: the fast pass lists a block's slow draws in a stack array.
+const BLOCK: usize = 256;
+/// `u64` words per block.
+const BLOCK_WORDS: usize = BLOCK / 2;
 
-/// Four interleaved streams and the ziggurat's tables.
+/// Eight xoshiro256++ lanes, a serial stream for the slow path and the ziggurat's
+/// tables.
 #[derive(Debug, Clone)]
 pub struct Gauss {
-    lanes: [Pcg64Mcg; 4],
-    /// Layer edges `x[0] = V / f(R) > x[1] = R > … > x[128] = 0`.
+    /// `s[w][l]`: state word `w` of lane `l` (struct of arrays, so a step vectorises).
+    s: [[u64; LANES]; 4],
+    /// The slow path's uniforms.
+    slow_rng: Pcg64Mcg,
+    /// Layer edges `x[0] = V / f(R) > x[1] = R > … > x[256] = 0`.
     x: [f64; LAYERS + 1],
     /// `f(x[i]) = exp(−x[i]² / 2)`.
     f: [f64; LAYERS + 1],
-    /// `x[i] · 2⁻²⁴`: the abscissa of a 24-bit draw in layer `i`.
+    /// `x[i] · 2⁻²³`: the abscissa of a 23-bit draw in layer `i`.
     xs: [f64; LAYERS],
-    /// Fast-path acceptance bounds in 24-bit units: accept when `u24 < k[i]`.
+    /// Fast-path acceptance bounds in 23-bit units: accept when `u23 < k[i]`.
     k: [u32; LAYERS],
 }
 
@@ -49,8 +67,170 @@ fn open_uniform(bits: u64) -> f64 {
     ((bits >> 11) as f64 + 1.0) * (1.0 / (1u64 << 53) as f64)
 }
 
+/// SplitMix64 (Vigna): expands a seed into well-mixed, non-zero-in-practice words.
+fn splitmix(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// `n` xoshiro256++ steps of every lane into `out[LANES * k + l]`, lane by lane (the
+/// portable body; [`fill_blocks_avx2`] has the same steps as vector instructions).
+#[inline(always)]
+fn steps(s: &mut [[u64; LANES]; 4], out: &mut [u64], n: usize) {
+    let [mut s0, mut s1, mut s2, mut s3] = *s;
+    for o in out.chunks_exact_mut(LANES).take(n) {
+        let o: &mut [u64; LANES] = o.try_into().expect("chunks of LANES");
+        for l in 0..LANES {
+            o[l] = s0[l]
+                .wrapping_add(s3[l])
+                .rotate_left(23)
+                .wrapping_add(s0[l]);
+            let t = s1[l] << 17;
+            s2[l] ^= s0[l];
+            s3[l] ^= s1[l];
+            s1[l] ^= s2[l];
+            s0[l] ^= s3[l];
+            s2[l] ^= t;
+            s3[l] = s3[l].rotate_left(45);
+        }
+    }
+    *s = [s0, s1, s2, s3];
+}
+
+/// [`Gauss::fill`]'s body, portable: per block of [`BLOCK`] normals, the lanes'
+/// words, the branch-free fast pass with the slow draws listed, then their fix-up.
+fn fill_blocks(g: &mut Gauss, out: &mut [f64]) {
+    let mut s = g.s;
+    let mut words = [0u64; BLOCK_WORDS];
+    let mut slow = [0u16; BLOCK];
+    for chunk in out.chunks_mut(BLOCK) {
+        steps(&mut s, &mut words, chunk.len().div_ceil(2 * LANES));
+        let mut n_slow = 0usize;
+        for (j, o) in chunk.iter_mut().enumerate() {
+            let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
+            let (z, fast) = g.fast(bits);
+            *o = z;
+            // Branch-free append: always written, kept only if slow (n_slow ≤ j).
+            slow[n_slow & (BLOCK - 1)] = j as u16;
+            n_slow += usize::from(!fast);
+        }
+        g.fix_up(chunk, &words, &slow[..n_slow]);
+    }
+    g.s = s;
+}
+
+/// [`fill_blocks`] with AVX2 intrinsics: the eight lanes as two 4-wide vectors per
+/// state word, and the fast pass eight draws at a time (table gathers). The same
+/// integer and IEEE operations in the same order as the portable body (no fused
+/// multiply-add), so the output is bit-identical (a test checks it).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn fill_blocks_avx2(g: &mut Gauss, out: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let mut words = [0u64; BLOCK_WORDS];
+    let mut slow = [0u16; BLOCK];
+    // SAFETY: AVX2 is enabled for this function (the caller checked the CPU); every
+    // load and store below is in bounds of the array or slice it names (indices
+    // checked by the loop bounds: `LANES * (k + 1) ≤ BLOCK_WORDS`, `8 (q + 1) ≤
+    // chunk.len()`, gather indices < LAYERS = the tables' length).
+    unsafe {
+        let ld = |p: &[u64; LANES], h: usize| _mm256_loadu_si256(p.as_ptr().add(4 * h).cast());
+        // st[h][w]: state word w of lanes 4h .. 4h + 4.
+        let mut st = [[_mm256_setzero_si256(); 4]; 2];
+        for (h, sh) in st.iter_mut().enumerate() {
+            for (w, v) in sh.iter_mut().enumerate() {
+                *v = ld(&g.s[w], h);
+            }
+        }
+        let layer_mask = _mm256_set1_epi32(LAYERS as i32 - 1);
+        let sign_mask = _mm256_set1_epi64x(i64::MIN);
+        for chunk in out.chunks_mut(BLOCK) {
+            let n_steps = chunk.len().div_ceil(2 * LANES);
+            for k in 0..n_steps {
+                for (h, sh) in st.iter_mut().enumerate() {
+                    let [s0, s1, s2, s3] = *sh;
+                    let a = _mm256_add_epi64(s0, s3);
+                    let rot = _mm256_or_si256(_mm256_slli_epi64(a, 23), _mm256_srli_epi64(a, 41));
+                    let r = _mm256_add_epi64(rot, s0);
+                    _mm256_storeu_si256(words.as_mut_ptr().add(LANES * k + 4 * h).cast(), r);
+                    let t = _mm256_slli_epi64(s1, 17);
+                    let s2 = _mm256_xor_si256(s2, s0);
+                    let s3 = _mm256_xor_si256(s3, s1);
+                    let s1 = _mm256_xor_si256(s1, s2);
+                    let s0 = _mm256_xor_si256(s0, s3);
+                    let s2 = _mm256_xor_si256(s2, t);
+                    let s3 = _mm256_or_si256(_mm256_slli_epi64(s3, 45), _mm256_srli_epi64(s3, 19));
+                    *sh = [s0, s1, s2, s3];
+                }
+            }
+            let mut n_slow = 0usize;
+            let groups = chunk.len() / 8;
+            for q in 0..groups {
+                // Eight 32-bit draws, in the portable body's order (low half first).
+                let bits = _mm256_loadu_si256(words.as_ptr().add(4 * q).cast());
+                let i = _mm256_and_si256(bits, layer_mask);
+                let u = _mm256_srli_epi32(bits, (32 - ABSCISSA_BITS) as i32);
+                let k = _mm256_i32gather_epi32(g.k.as_ptr().cast(), i, 4);
+                // Both below 2²³: the signed compare is the unsigned one.
+                let fast = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(k, u)));
+                for h in 0..2 {
+                    let ih = if h == 0 {
+                        _mm256_castsi256_si128(i)
+                    } else {
+                        _mm256_extracti128_si256(i, 1)
+                    };
+                    let uh = if h == 0 {
+                        _mm256_castsi256_si128(u)
+                    } else {
+                        _mm256_extracti128_si256(u, 1)
+                    };
+                    let bh = if h == 0 {
+                        _mm256_castsi256_si128(bits)
+                    } else {
+                        _mm256_extracti128_si256(bits, 1)
+                    };
+                    let xs = _mm256_i32gather_pd(g.xs.as_ptr(), ih, 8);
+                    let z = _mm256_mul_pd(_mm256_cvtepi32_pd(uh), xs);
+                    // Bit 8 (the sign) to bit 63.
+                    let sign = _mm256_and_si256(
+                        _mm256_slli_epi64(_mm256_cvtepu32_epi64(bh), 55),
+                        sign_mask,
+                    );
+                    let z = _mm256_xor_pd(z, _mm256_castsi256_pd(sign));
+                    _mm256_storeu_pd(chunk.as_mut_ptr().add(8 * q + 4 * h), z);
+                }
+                let mut m = !fast as u32 & 0xFF;
+                while m != 0 {
+                    slow[n_slow] = (8 * q) as u16 + m.trailing_zeros() as u16;
+                    n_slow += 1;
+                    m &= m - 1;
+                }
+            }
+            for j in 8 * groups..chunk.len() {
+                let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
+                let (z, fast) = g.fast(bits);
+                chunk[j] = z;
+                if !fast {
+                    slow[n_slow] = j as u16;
+                    n_slow += 1;
+                }
+            }
+            g.fix_up(chunk, &words, &slow[..n_slow]);
+        }
+        for (h, sh) in st.iter().enumerate() {
+            for (w, v) in sh.iter().enumerate() {
+                _mm256_storeu_si256(g.s[w].as_mut_ptr().add(4 * h).cast(), *v);
+            }
+        }
+    }
+}
+
 impl Gauss {
-    /// Four streams seeded with `seeds` (distinct seeds give independent streams).
+    /// Eight lanes expanded from `seeds` (SplitMix64; distinct seeds give independent
+    /// streams) and a slow-path stream.
     pub fn new(seeds: [u64; 4]) -> Self {
         let mut x = [0.0; LAYERS + 1];
         let mut f = [0.0; LAYERS + 1];
@@ -64,11 +244,24 @@ impl Gauss {
         for i in 0..=LAYERS {
             f[i] = pdf(x[i]);
         }
-        let scale = (1u64 << 24) as f64;
+        let scale = (1u64 << ABSCISSA_BITS) as f64;
         let xs = std::array::from_fn(|i| x[i] / scale);
         let k = std::array::from_fn(|i| ((x[i + 1] / x[i]) * scale) as u32);
+        let mut s = [[0u64; LANES]; 4];
+        for l in 0..LANES {
+            // Lanes l and l + 4 share a seed, with different SplitMix offsets.
+            let mut sm = seeds[l % 4] ^ (0xD1B5_4A32_D192_ED03u64.wrapping_mul((l / 4) as u64));
+            for w in s.iter_mut() {
+                w[l] = splitmix(&mut sm);
+            }
+            if (0..4).all(|w| s[w][l] == 0) {
+                s[0][l] = 1; // the all-zero state is xoshiro's only fixed point
+            }
+        }
+        let mut sm = seeds[0] ^ 0x5851_F42D_4C95_7F2D;
         Gauss {
-            lanes: seeds.map(Pcg64Mcg::seed_from_u64),
+            s,
+            slow_rng: Pcg64Mcg::seed_from_u64(splitmix(&mut sm)),
             x,
             f,
             xs,
@@ -76,37 +269,33 @@ impl Gauss {
         }
     }
 
-    /// One ziggurat draw from 32 random bits, branch-free; for the slow path a quiet
-    /// NaN carrying the bits in its payload (resolved by [`Gauss::fill`]'s second pass).
+    /// One ziggurat draw from 32 random bits, branch-free, and whether it was
+    /// accepted by the fast path (if not, [`Gauss::slow`] gives the draw).
     #[inline(always)]
-    fn fast(&self, bits: u32) -> f64 {
+    fn fast(&self, bits: u32) -> (f64, bool) {
         let i = (bits & (LAYERS as u32 - 1)) as usize;
-        let u24 = bits >> 8;
-        let z = u24 as f64 * self.xs[i];
+        let u = bits >> (32 - ABSCISSA_BITS);
+        let z = u as f64 * self.xs[i];
         // The sign bit moved to bit 63, branch-free: a random sign is a branch the
         // predictor misses half the time (≈ 2.5 ns a draw).
-        let sign = ((bits & 0x80) as u64) << 56;
-        let marker = f64::from_bits(0x7FF8_0000_0000_0000 | bits as u64);
-        if u24 < self.k[i] {
-            f64::from_bits(z.to_bits() ^ sign)
-        } else {
-            marker
-        }
+        let sign = (((bits >> 8) & 1) as u64) << 63;
+        (f64::from_bits(z.to_bits() ^ sign), u < self.k[i])
     }
 
     /// The slow path of a 32-bit draw: the wedge test, the tail, or a full redraw (at
-    /// full precision from `rng`).
+    /// full precision from the slow stream).
     #[cold]
     #[inline(never)]
-    fn slow(&self, rng: &mut Pcg64Mcg, mut bits: u32) -> f64 {
+    fn slow(&mut self, mut bits: u32) -> f64 {
         loop {
             let i = (bits & (LAYERS as u32 - 1)) as usize;
-            let u24 = bits >> 8;
-            let sign = if bits & 0x80 != 0 { -1.0 } else { 1.0 };
-            let z = u24 as f64 * self.xs[i];
-            if u24 < self.k[i] {
+            let u = bits >> (32 - ABSCISSA_BITS);
+            let sign = if (bits >> 8) & 1 != 0 { -1.0 } else { 1.0 };
+            let z = u as f64 * self.xs[i];
+            if u < self.k[i] {
                 return sign * z;
             }
+            let rng = &mut self.slow_rng;
             if i == 0 {
                 // Tail beyond R (Marsaglia 1964).
                 loop {
@@ -117,40 +306,39 @@ impl Gauss {
                     }
                 }
             }
-            let u = open_uniform(rng.next_u64());
-            if self.f[i] + u * (self.f[i + 1] - self.f[i]) < pdf(z) {
+            let v = open_uniform(rng.next_u64());
+            if self.f[i] + v * (self.f[i + 1] - self.f[i]) < pdf(z) {
                 return sign * z;
             }
             bits = rng.next_u64() as u32;
         }
     }
 
-    /// Fills `out` with independent standard normals.
+    /// Fills `out` with independent standard normals (AVX2 when the CPU has it, with
+    /// identical output).
     pub fn fill(&mut self, out: &mut [f64]) {
-        // Pass 1, branch-free: the fast path, slow draws marked. The stream states stay
-        // in registers (nothing else touches them in this loop).
-        let [mut l0, mut l1, mut l2, mut l3] = self.lanes.clone();
-        let mut chunks = out.chunks_exact_mut(8);
-        for c in &mut chunks {
-            // Four independent multiplies in flight.
-            let r = [l0.next_u64(), l1.next_u64(), l2.next_u64(), l3.next_u64()];
-            let c: &mut [f64; 8] = c.try_into().expect("chunks of 8");
-            for j in 0..4 {
-                c[2 * j] = self.fast(r[j] as u32);
-                c[2 * j + 1] = self.fast((r[j] >> 32) as u32);
-            }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked just above).
+            unsafe { fill_blocks_avx2(self, out) };
+            return;
         }
-        for o in chunks.into_remainder() {
-            *o = self.fast(l1.next_u64() as u32);
+        fill_blocks(self, out);
+    }
+
+    /// The portable body, whatever the CPU (for the test of identical output).
+    pub fn fill_portable(&mut self, out: &mut [f64]) {
+        fill_blocks(self, out);
+    }
+
+    /// Replaces the listed slow draws of a block by their slow-path values.
+    #[inline(always)]
+    fn fix_up(&mut self, chunk: &mut [f64], words: &[u64; BLOCK_WORDS], slow: &[u16]) {
+        for &j in slow {
+            let j = j as usize;
+            let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
+            chunk[j] = self.slow(bits);
         }
-        // Pass 2: the ≈ 1.2 % slow draws, from their own bits (the wedge and tail tests
-        // need the layer and abscissa that were drawn, or the law would be wrong).
-        for o in out.iter_mut() {
-            if o.is_nan() {
-                *o = self.slow(&mut l0, o.to_bits() as u32);
-            }
-        }
-        self.lanes = [l0, l1, l2, l3];
     }
 
     /// The layer edges (for the tests).
@@ -212,6 +400,12 @@ mod tests {
             let sd = (p * (1.0 - p) / nf).sqrt();
             assert!((got - p).abs() < 5.0 * sd, "P(|z| > {t}) = {got} vs {p}");
         }
+        // The AVX2 and portable bodies give the same bits (odd length: remainders).
+        let mut a = vec![0.0; 5003];
+        let mut b = vec![0.0; 5003];
+        Gauss::new([5, 6, 7, 8]).fill(&mut a);
+        Gauss::new([5, 6, 7, 8]).fill_portable(&mut b);
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
         // Same seeds, same sequence.
         let mut a = vec![0.0; 1001];
         let mut b = vec![0.0; 1001];

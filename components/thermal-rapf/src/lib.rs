@@ -8,7 +8,7 @@
 //!
 //! - [`filter`]: the filter, its update cycle, robustness rules, trust and lock;
 //! - [`fastmath`]: inlinable `ln`, `exp`, `powf`, `cbrt` of the hot loop;
-//! - [`gauss`]: bulk standard-normal draws (ziggurat on four interleaved streams);
+//! - [`gauss`]: bulk standard-normal draws (ziggurat on eight vectorised xoshiro lanes);
 //! - [`batch`]: the same for the whole particle set at once (tabulated bell,
 //!   branch-free, vectorised): the hot loop;
 //! - [`observation`]: the observation model `h` per particle (Allen's reference

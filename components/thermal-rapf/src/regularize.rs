@@ -253,3 +253,143 @@ pub fn jitter_all(
     }
 }
 }
+
+multiversion! {
+/// [`jitter_all`] with the normals column-major: `eps[c * n + i]` is normal `c` of
+/// particle `i` (`n` particles). The same arithmetic per particle; contiguous columns
+/// let the loop run 4-wide (the particle-major layout does not vectorise: each lane
+/// would need a stride-6 gather). This is the filter's path.
+#[allow(clippy::too_many_arguments)]
+pub fn jitter_columns(
+    l: &[[f64; NX]; NX],
+    eps: &[f64],
+    cols: [&mut [f64]; NX],
+    max_speed: f64,
+    zi_floor: f64,
+    ws_floor: f64,
+) {
+    let [x, y, u, v, zi, ws] = cols;
+    let n = x.len();
+    let (y, u, v, zi, ws) = (&mut y[..n], &mut u[..n], &mut v[..n], &mut zi[..n], &mut ws[..n]);
+    let eps = &eps[..NX * n];
+    let (e0, rest) = eps.split_at(n);
+    let (e1, rest) = rest.split_at(n);
+    let (e2, rest) = rest.split_at(n);
+    let (e3, rest) = rest.split_at(n);
+    let (e4, e5) = rest.split_at(n);
+    let max2 = max_speed * max_speed;
+    // One particle; inlined into a fixed loop over four particles (below), which the
+    // compiler packs into 4-wide vectors (the plain loop vectoriser gives up here).
+    let one = |e: [f64; NX], p: [&mut f64; NX]| {
+        let j = |r: usize| {
+            let mut s = 0.0;
+            for c in 0..r + 1 {
+                s += l[r][c] * e[c];
+            }
+            s
+        };
+        let [x, y, u, v, zi, ws] = p;
+        *x += j(0);
+        *y += j(1);
+        let (a, b) = (*u + j(2), *v + j(3));
+        let s2 = a * a + b * b;
+        // Both sides computed, then selected: a branch here blocks the vectoriser.
+        let cap = max_speed / s2.sqrt();
+        let k = if s2 > max2 { cap } else { 1.0 };
+        *u = a * k;
+        *v = b * k;
+        let z = *zi + j(4);
+        let zr = (2.0 * zi_floor - z).max(zi_floor);
+        *zi = if z < zi_floor { zr } else { z };
+        let w = *ws + j(5);
+        let wr = (2.0 * ws_floor - w).max(ws_floor);
+        *ws = if w < ws_floor { wr } else { w };
+    };
+    let n4 = n - n % 4;
+    let (x4, _) = x[..n4].as_chunks_mut::<4>();
+    let (y4, _) = y[..n4].as_chunks_mut::<4>();
+    let (u4, _) = u[..n4].as_chunks_mut::<4>();
+    let (v4, _) = v[..n4].as_chunks_mut::<4>();
+    let (z4, _) = zi[..n4].as_chunks_mut::<4>();
+    let (w4, _) = ws[..n4].as_chunks_mut::<4>();
+    let ec: [&[[f64; 4]]; NX] = [e0, e1, e2, e3, e4, e5].map(|e| e[..n4].as_chunks::<4>().0);
+    for q in 0..n4 / 4 {
+        // `one` for four particles, each step a loop over the four lanes (the form
+        // the compiler packs into vectors); the same operations in the same order.
+        // `0..r + 1`, not `0..=r`: an inclusive range is not unrolled.
+        let e: [[f64; 4]; NX] = std::array::from_fn(|c| ec[c][q]);
+        let mut jr = [[0.0; 4]; NX];
+        for (r, jrow) in jr.iter_mut().enumerate() {
+            for (k, jk) in jrow.iter_mut().enumerate() {
+                let mut s = 0.0;
+                for c in 0..r + 1 {
+                    s += l[r][c] * e[c][k];
+                }
+                *jk = s;
+            }
+        }
+        let (xq, yq, uq, vq, zq, wq) = (
+            &mut x4[q], &mut y4[q], &mut u4[q], &mut v4[q], &mut z4[q], &mut w4[q],
+        );
+        for k in 0..4 {
+            xq[k] += jr[0][k];
+            yq[k] += jr[1][k];
+            let (a, b) = (uq[k] + jr[2][k], vq[k] + jr[3][k]);
+            let s2 = a * a + b * b;
+            let cap = max_speed / s2.sqrt();
+            let f = if s2 > max2 { cap } else { 1.0 };
+            uq[k] = a * f;
+            vq[k] = b * f;
+            let z = zq[k] + jr[4][k];
+            let zr = (2.0 * zi_floor - z).max(zi_floor);
+            zq[k] = if z < zi_floor { zr } else { z };
+            let w = wq[k] + jr[5][k];
+            let wr = (2.0 * ws_floor - w).max(ws_floor);
+            wq[k] = if w < ws_floor { wr } else { w };
+        }
+    }
+    for i in n4..n {
+        one(
+            [e0[i], e1[i], e2[i], e3[i], e4[i], e5[i]],
+            [&mut x[i], &mut y[i], &mut u[i], &mut v[i], &mut zi[i], &mut ws[i]],
+        );
+    }
+}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jitter_columns_equals_jitter_all_on_transposed_normals() {
+        let n = 37; // not a multiple of the vector width
+        let l: [[f64; NX]; NX] = std::array::from_fn(|r| {
+            std::array::from_fn(|c| {
+                if c <= r {
+                    0.3 + r as f64 - 0.2 * c as f64
+                } else {
+                    0.0
+                }
+            })
+        });
+        // Normals large enough that the cap and both floors are hit.
+        let e = |c: usize, i: usize| ((c * 7 + i * 13) % 23) as f64 / 3.0 - 3.5;
+        let by_particle: Vec<f64> = (0..n * NX).map(|k| e(k % NX, k / NX)).collect();
+        let by_column: Vec<f64> = (0..n * NX).map(|k| e(k / n, k % n)).collect();
+        let init = |k: usize| -> Vec<f64> { (0..n).map(|i| (k + i) as f64 * 0.5).collect() };
+        let mut a: [Vec<f64>; NX] = std::array::from_fn(init);
+        let mut b: [Vec<f64>; NX] = std::array::from_fn(init);
+        let [a0, a1, a2, a3, a4, a5] = &mut a;
+        jitter_all(&l, &by_particle, [a0, a1, a2, a3, a4, a5], 6.0, 2.0, 0.5);
+        let [b0, b1, b2, b3, b4, b5] = &mut b;
+        jitter_columns(&l, &by_column, [b0, b1, b2, b3, b4, b5], 6.0, 2.0, 0.5);
+        assert_eq!(a, b);
+        assert!(
+            a[2].iter()
+                .zip(&a[3])
+                .any(|(u, v)| (u * u + v * v - 36.0).abs() < 1e-9)
+        );
+        assert!(a[4].iter().all(|&z| z >= 2.0) && a[5].iter().all(|&w| w >= 0.5));
+    }
+}
