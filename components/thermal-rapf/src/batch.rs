@@ -34,7 +34,8 @@ use std::sync::OnceLock;
 
 use updraft_models::G_MPS2;
 use updraft_models::updraft::{
-    BELL_ZERO_RHO, MIN_OUTER_RADIUS_M, REFERENCE_SHAPE, WSTAR_MAX_MPS, ZETA_MAX, ZI_MAX_M,
+    BELL_ZERO_RHO, MIN_OUTER_RADIUS_M, REFERENCE_SHAPE, ROW_BOUNDS, WSTAR_MAX_MPS, ZETA_MAX,
+    ZI_MAX_M,
 };
 
 use crate::observation::Aircraft;
@@ -49,16 +50,6 @@ const INV_STEP: f64 = NODES as f64 / A_MAX;
 /// Rows padded to 8 so that the flat index is masked, not bounds-checked.
 const ROWS: usize = 8;
 const LEN: usize = ROWS * NODES;
-
-/// Row boundaries of the shape table (as [`crate::observation`]).
-const ROW_BOUNDS: [f64; 6] = [
-    0.5 * (0.14 + 0.25),
-    0.5 * (0.25 + 0.36),
-    0.5 * (0.36 + 0.47),
-    0.5 * (0.47 + 0.58),
-    0.5 * (0.58 + 0.69),
-    0.5 * (0.69 + 0.80),
-];
 
 /// Cubic coefficients of `g` per interval and row (`g = c0 + t (c1 + t (c2 + t c3))`,
 /// `t ∈ [0, 1)` the position in the interval).

@@ -34,7 +34,9 @@ use std::f64::consts::PI;
 
 use updraft_interfaces::UpdraftModel as ScenarioModel;
 use updraft_models::G_MPS2;
-use updraft_models::updraft::{self, BELL_ZERO_RHO, REFERENCE_SHAPE, ThermalGains, UpdraftModel};
+use updraft_models::updraft::{
+    self, BELL_ZERO_RHO, REFERENCE_SHAPE, ROW_BOUNDS, ThermalGains, UpdraftModel,
+};
 
 /// Beyond `r/r2 = 2` the downdraft ring is 0.
 const RING_END_RHO: f64 = 2.0;
@@ -81,17 +83,6 @@ pub struct WGrad {
     /// Centre updraft wc, m/s.
     pub wc_mps: f64,
 }
-
-/// Row boundaries of the shape table, computed as `updraft_models` (and the reference)
-/// do: midpoints `0.5 (a + b)`; a ratio equal to a boundary takes the upper row.
-const ROW_BOUNDS: [f64; 6] = [
-    0.5 * (0.14 + 0.25),
-    0.5 * (0.25 + 0.36),
-    0.5 * (0.36 + 0.47),
-    0.5 * (0.47 + 0.58),
-    0.5 * (0.58 + 0.69),
-    0.5 * (0.69 + 0.80),
-];
 
 #[inline(always)]
 fn row_index(s: f64) -> usize {
