@@ -462,6 +462,15 @@ fn supervise(
             figures.on_time,
             figures.ticks_seen
         );
+        // Every tick the plant ran counts: one whose ack this observer missed is
+        // neither on time nor late above, so say so rather than let it vanish.
+        let ticks_run = figures.last_tick.map_or(0, |k| k + 1);
+        if figures.ticks_seen != ticks_run {
+            eprintln!(
+                "  note: the plant ran {ticks_run} ticks; {} of their acks were not seen",
+                ticks_run.abs_diff(figures.ticks_seen)
+            );
+        }
         eprintln!(
             "  truth-to-estimate    p50 {}  p99 {}  ({} estimates)",
             ms(percentile(&figures.latency_ns, 50.0)),
