@@ -104,130 +104,12 @@ fn wcov(w: &[f64], a: &[f64], ma: f64, b: &[f64], mb: f64) -> f64 {
     lanes_sum(acc)
 }
 
-/// Rows `R0..R1` of the weighted centred products: `acc[a][b − a]` (`b ≥ a`) gets
-/// `Σ wᵢ (aᵢ − ma)(bᵢ − mb)` with the lane order of [`wcov`] (particle `i` in lane
-/// `i mod LANES`, the remainder in lane 0), so each entry is bit-identical to
-/// [`wcov`]'s; one pass over the columns for all the rows' entries (each column read
-/// once, each centred value computed once, instead of three loads per entry).
-#[inline(always)]
-fn cov_rows<const R0: usize, const R1: usize>(
-    w: &[f64],
-    cols: &[&[f64]; NX],
-    mean: &[f64; NX],
-    out: &mut [[f64; NX]; NX],
-) {
-    let n = w.len();
-    let n4 = n - n % LANES;
-    let wq = w[..n4].as_chunks::<LANES>().0;
-    let cq: [&[[f64; LANES]]; NX] = std::array::from_fn(|k| cols[k][..n4].as_chunks::<LANES>().0);
-    let mut acc = [[[0.0; LANES]; NX]; NX];
-    for (q, wv) in wq.iter().enumerate() {
-        let mut d = [[0.0; LANES]; NX];
-        for k in R0..NX {
-            for l in 0..LANES {
-                d[k][l] = cq[k][q][l] - mean[k];
-            }
-        }
-        for a in R0..R1 {
-            let mut wa = [0.0; LANES];
-            for l in 0..LANES {
-                wa[l] = wv[l] * d[a][l];
-            }
-            for b in a..NX {
-                for l in 0..LANES {
-                    acc[a][b][l] += wa[l] * d[b][l];
-                }
-            }
-        }
-    }
-    for a in R0..R1 {
-        for b in a..NX {
-            let mut s = acc[a][b];
-            for i in n4..n {
-                s[0] += w[i] * (cols[a][i] - mean[a]) * (cols[b][i] - mean[b]);
-            }
-            out[a][b] = lanes_sum(s);
-        }
-    }
-}
-
 multiversion! {
 /// Weighted moments of `cols[k][i]` (state `k` of particle `i`) and of three extra
 /// per-particle quantities, weights `w` (normalised or not). Two passes (means, then
-/// centred products) for accuracy. Pass 1 is one loop for all eleven sums, pass 2
-/// three loops ([`cov_rows`]: rows 0–1, 2–3, 4–5, sized to keep the accumulators in
-/// registers); every sum keeps the lane order of [`sum`], [`wsum`], [`wcov`], so the
-/// result is bit-identical to separate reductions.
+/// centred products) for accuracy, each a set of short vectorisable reductions over
+/// contiguous columns.
 pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Moments {
-    let n = w.len();
-    let cols: [&[f64]; NX] = cols.map(|c| &c[..n]);
-    let extra: [&[f64]; 3] = extra.map(|e| &e[..n]);
-    let n4 = n - n % LANES;
-    // Pass 1: Σw, Σw·x (6 states, 3 extras), Σw².
-    let mut a_w = [0.0; LANES];
-    let mut a_m = [[0.0; LANES]; NX];
-    let mut a_e = [[0.0; LANES]; 3];
-    let mut a_w2 = [0.0; LANES];
-    {
-        let wq = w[..n4].as_chunks::<LANES>().0;
-        let cq: [&[[f64; LANES]]; NX] = cols.map(|c| c[..n4].as_chunks::<LANES>().0);
-        let eq: [&[[f64; LANES]]; 3] = extra.map(|e| e[..n4].as_chunks::<LANES>().0);
-        for (q, wv) in wq.iter().enumerate() {
-            for l in 0..LANES {
-                a_w[l] += wv[l];
-                a_w2[l] += wv[l] * wv[l];
-            }
-            for k in 0..NX {
-                for l in 0..LANES {
-                    a_m[k][l] += wv[l] * cq[k][q][l];
-                }
-            }
-            for k in 0..3 {
-                for l in 0..LANES {
-                    a_e[k][l] += wv[l] * eq[k][q][l];
-                }
-            }
-        }
-    }
-    for i in n4..n {
-        a_w[0] += w[i];
-        a_w2[0] += w[i] * w[i];
-        for k in 0..NX {
-            a_m[k][0] += w[i] * cols[k][i];
-        }
-        for k in 0..3 {
-            a_e[k][0] += w[i] * extra[k][i];
-        }
-    }
-    let wtot = lanes_sum(a_w);
-    let inv = if wtot > 0.0 { 1.0 / wtot } else { 0.0 };
-    let m: [f64; NX] = std::array::from_fn(|k| lanes_sum(a_m[k]) * inv);
-    // Pass 2: the centred products.
-    let mut c = [[0.0; NX]; NX];
-    cov_rows::<0, 2>(w, &cols, &m, &mut c);
-    cov_rows::<2, 4>(w, &cols, &m, &mut c);
-    cov_rows::<4, 6>(w, &cols, &m, &mut c);
-    let mut cov = Matrix6::zeros();
-    for a in 0..NX {
-        for b in a..NX {
-            let v = c[a][b] * inv;
-            cov[(a, b)] = v;
-            cov[(b, a)] = v;
-        }
-    }
-    Moments {
-        mean: Vector6::from(m),
-        cov,
-        extra_mean: std::array::from_fn(|k| lanes_sum(a_e[k]) * inv),
-        sum_w2: lanes_sum(a_w2) * inv * inv,
-    }
-}
-}
-
-/// [`weighted_moments`] by separate reductions ([`sum`], [`wsum`], [`wcov`]): the
-/// reference the fused passes must match bit for bit (tested).
-#[cfg(test)]
-fn weighted_moments_reference(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Moments {
     let wtot = sum(w);
     let inv = if wtot > 0.0 { 1.0 / wtot } else { 0.0 };
     let mut mean = Vector6::zeros();
@@ -248,6 +130,7 @@ fn weighted_moments_reference(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64])
         extra_mean: extra.map(|e| wsum(w, e) * inv),
         sum_w2: wsum(w, w) * inv * inv,
     }
+}
 }
 
 /// Weighted mean and covariance of a struct-of-arrays particle set
@@ -477,30 +360,6 @@ pub fn jitter_columns(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fused_moments_equal_separate_reductions_bit_for_bit() {
-        for n in [1usize, 3, 4, 37, 600] {
-            let col = |k: usize| -> Vec<f64> {
-                (0..n)
-                    .map(|i| {
-                        ((i * (2 * k + 3) + 7 * k) % 29) as f64 * 0.37 - 4.0 + 100.0 * k as f64
-                    })
-                    .collect()
-            };
-            let c: [Vec<f64>; NX] = std::array::from_fn(col);
-            let e: [Vec<f64>; 3] = std::array::from_fn(|k| col(k + 2));
-            let w: Vec<f64> = (0..n)
-                .map(|i| ((i * 11) % 17) as f64 / 17.0 + 0.01)
-                .collect();
-            let cols = std::array::from_fn(|k| c[k].as_slice());
-            let extra = std::array::from_fn(|k| e[k].as_slice());
-            let a = weighted_moments(cols, extra, &w);
-            let b = weighted_moments_reference(cols, extra, &w);
-            assert_eq!(a, b, "n = {n}");
-            assert!(n == 1 || (a.cov[(0, 0)] > 0.0 && a.cov[(4, 5)] != 0.0));
-        }
-    }
 
     #[test]
     fn jitter_columns_equals_jitter_all_on_transposed_normals() {
