@@ -197,18 +197,6 @@ pub fn covariance_factor(s: &Matrix6<f64>) -> (Matrix6<f64>, bool) {
     (d, true)
 }
 
-/// `x + h · D ε` for one particle: `d` lower triangular, `eps` standard normal.
-#[inline(always)]
-pub fn jitter(x: &mut [f64; NX], h: f64, d: &Matrix6<f64>, eps: &[f64; NX]) {
-    for r in 0..NX {
-        let mut s = 0.0;
-        for c in 0..=r {
-            s += d[(r, c)] * eps[c];
-        }
-        x[r] += h * s;
-    }
-}
-
 multiversion! {
 /// `x += L ε` for every particle (`l` lower triangular as rows, `eps` six standard
 /// normals per particle, particle-major), then the drift speed capped at `max_speed`

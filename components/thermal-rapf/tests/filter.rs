@@ -330,12 +330,28 @@ fn jitter_covariance_is_h2_s() {
     let (d, fallback) = regularize::covariance_factor(&s);
     assert!(!fallback);
     let h = 0.15 * regularize::h_opt(600);
+    // The filter's own path: the fused factor (no drift noise here) and the
+    // column-major jitter, on particles far from the speed cap and the floors.
+    let l = regularize::fused_factor(h, &d, 0.0);
+    let rows: [[f64; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| l[(r, c)]));
     let n = 200_000;
+    let eps: Vec<f64> = (0..6 * n)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect();
+    let offset = [0.0, 0.0, 0.0, 0.0, 1.0e6, 1.0e3];
+    let mut cols: [Vec<f64>; 6] = std::array::from_fn(|k| vec![offset[k]; n]);
+    let [c0, c1, c2, c3, c4, c5] = &mut cols;
+    regularize::jitter_columns(
+        &rows,
+        &eps,
+        [c0, c1, c2, c3, c4, c5],
+        f64::INFINITY,
+        0.0,
+        0.0,
+    );
     let mut acc = Matrix6::<f64>::zeros();
-    for _ in 0..n {
-        let mut x = [0.0; 6];
-        let eps: [f64; 6] = std::array::from_fn(|_| StandardNormal.sample(&mut rng));
-        regularize::jitter(&mut x, h, &d, &eps);
+    for i in 0..n {
+        let x: [f64; 6] = std::array::from_fn(|k| cols[k][i] - offset[k]);
         for r in 0..6 {
             for c in 0..6 {
                 acc[(r, c)] += x[r] * x[c];
