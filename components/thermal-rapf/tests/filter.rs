@@ -350,6 +350,8 @@ fn jitter_covariance_is_h2_s() {
         0.0,
     );
     let mut acc = Matrix6::<f64>::zeros();
+    // Particle i is row i across the six columns.
+    #[allow(clippy::needless_range_loop)]
     for i in 0..n {
         let x: [f64; 6] = std::array::from_fn(|k| cols[k][i] - offset[k]);
         for r in 0..6 {
