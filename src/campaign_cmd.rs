@@ -376,15 +376,15 @@ fn run_one(
         if vary_particles && spec.particles > 0 {
             spec.particles = sc.filter.particles;
         }
-        let mut est = Estimator::new(&spec, &sc);
-        let mut estimates = Vec::with_capacity(record.estimates.len() + 16);
-        for e in &record.energies {
-            if let Some(n) = nav_by_tick.get(&e.header.tick)
-                && let Some(out) = est.handle(e, n)
-            {
-                estimates.push(out);
-            }
-        }
+        // The pipeline already ran the scenario's own filter on this stream, with the
+        // same seed: its estimates are the replay's (tested), so reuse them.
+        let own_filter =
+            spec.name == sc.filter.kind.name() && spec.particles == sc.filter.particles;
+        let estimates = if own_filter {
+            record.estimates.clone()
+        } else {
+            replay(&spec, &sc, &record, &nav_by_tick)
+        };
         let s = updraft_pipeline::summarize(
             &sc,
             &record.truths,
@@ -403,6 +403,26 @@ fn run_one(
         ));
     }
     Ok(rows)
+}
+
+/// Feeds the flight's measurements to a fresh estimator exactly as the pipeline feeds
+/// its filter: each tick's `EnergyRate` with the `NavState` of the same tick.
+fn replay(
+    spec: &EstimatorSpec,
+    sc: &Scenario,
+    record: &updraft_pipeline::RunRecord,
+    nav_by_tick: &BTreeMap<u64, &NavState>,
+) -> Vec<ThermalEstimate> {
+    let mut est = Estimator::new(spec, sc);
+    let mut estimates = Vec::with_capacity(record.estimates.len() + 16);
+    for e in &record.energies {
+        if let Some(n) = nav_by_tick.get(&e.header.tick)
+            && let Some(out) = est.handle(e, n)
+        {
+            estimates.push(out);
+        }
+    }
+    estimates
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -1003,6 +1023,29 @@ mod tests {
         assert_eq!(cells[0].verdict, "unstable"); // mean 27.5 m, half the runs locked
         assert_eq!(cells[1].loc_err_mean_m, None);
         assert_eq!(cells[1].verdict, "wrong");
+    }
+
+    #[test]
+    fn replaying_the_scenarios_filter_reproduces_the_pipelines_estimates() {
+        let (sc, _) = Scenario::default().with_duration(60.0).unwrap();
+        let record = updraft_pipeline::run(&sc).unwrap();
+        let navs: BTreeMap<u64, &NavState> =
+            record.navs.iter().map(|n| (n.header.tick, n)).collect();
+        let spec = EstimatorSpec {
+            name: sc.filter.kind.name().into(),
+            particles: sc.filter.particles,
+        };
+        let wall_time_free = |v: &[ThermalEstimate]| -> Vec<ThermalEstimate> {
+            v.iter()
+                .map(|e| ThermalEstimate {
+                    update_time_us: 0.0,
+                    ..*e
+                })
+                .collect()
+        };
+        let replayed = replay(&spec, &sc, &record, &navs);
+        assert_eq!(replayed.len(), 301);
+        assert_eq!(wall_time_free(&replayed), wall_time_free(&record.estimates));
     }
 
     #[test]
