@@ -40,7 +40,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::updraft::{
     self, GRADIENT_STEP_HORIZONTAL_M, GRADIENT_STEP_VERTICAL_M, MAX_DRIFT_SPEED_MPS, RegionSink,
-    ThermalGains, UpdraftModel, UpdraftSample,
+    ThermalGains, UpdraftModel, UpdraftParts, UpdraftSample,
 };
 
 /// One thermal's true state.
@@ -252,32 +252,49 @@ impl ThermalField {
     /// Vertical air speed (m/s, up) of the field at `(x_m, y_m)` and height `h_m`, and
     /// the index of the nearest thermal (`usize::MAX` if none).
     pub fn w_and_nearest(&self, x_m: f64, y_m: f64, h_m: f64) -> (f64, usize) {
+        let (w, nearest, _) = self.w_nearest_parts(x_m, y_m, h_m, |_, _| {});
+        (w, nearest)
+    }
+
+    /// The field's `w` and nearest thermal, with the nearest thermal's own parts, and
+    /// `each(i, parts)` called with every thermal's parts at this point (in order).
+    #[inline]
+    fn w_nearest_parts(
+        &self,
+        x_m: f64,
+        y_m: f64,
+        h_m: f64,
+        mut each: impl FnMut(usize, &UpdraftParts),
+    ) -> (f64, usize, Option<UpdraftParts>) {
         let mut up = 0.0;
         let mut weight = 1.0;
         let mut source = 0.0;
         let mut area = 0.0;
         let mut nearest = usize::MAX;
         let mut nearest_r = f64::INFINITY;
+        let mut nearest_parts = None;
         for (i, t) in self.thermals.iter().enumerate() {
             let r = (x_m - t.x_m).hypot(y_m - t.y_m);
+            let p = updraft::updraft_parts(self.model, r, h_m, t.zi_m, t.wstar_mps, t.gains());
             if r < nearest_r || nearest == usize::MAX {
                 nearest = i;
                 nearest_r = r;
+                nearest_parts = Some(p);
             }
-            let p = updraft::updraft_parts(self.model, r, h_m, t.zi_m, t.wstar_mps, t.gains());
+            each(i, &p);
             up += p.up_mps;
             weight *= p.sink_weight;
             source += p.sink_source_m3ps;
             area += p.sink_area_m2;
         }
         if self.thermals.is_empty() {
-            return (0.0, nearest);
+            return (0.0, nearest, None);
         }
         let count = self.thermals.len() as f64;
         let we =
             updraft::environmental_sink_mps(self.model, self.sink, source / count, area / count);
         let w = up + we * weight;
-        (if w.is_finite() { w } else { 0.0 }, nearest)
+        (if w.is_finite() { w } else { 0.0 }, nearest, nearest_parts)
     }
 
     /// Vertical air speed (m/s, up) of the field at a point.
@@ -288,17 +305,42 @@ impl ThermalField {
     /// Vertical air speed, nearest thermal, its own sample, and the gradient of the
     /// field at `(x_m, y_m)`, height `h_m`.
     pub fn updraft_at(&self, x_m: f64, y_m: f64, h_m: f64) -> FieldSample {
-        let (w_mps, nearest) = self.w_and_nearest(x_m, y_m, h_m);
-        let sample = match self.thermals.get(nearest) {
-            Some(t) => updraft::evaluate(
-                self.model,
-                (x_m - t.x_m).hypot(y_m - t.y_m),
-                h_m,
-                t.zi_m,
-                t.wstar_mps,
-                t.gains(),
-                self.sink,
-            ),
+        self.updraft_at_each(x_m, y_m, h_m, |_, _| {})
+    }
+
+    /// [`Self::updraft_at`], also calling `each(i, parts)` with every thermal's
+    /// [`UpdraftParts`] at this point, in thermal order (their `r2_m`, `r1_m`,
+    /// `wc_mps` and `shape_row` depend on the height only: they are what
+    /// [`crate::updraft::evaluate`] gives at any `r` for this thermal and height).
+    /// Saves a caller that needs them per thermal one evaluation each.
+    pub fn updraft_at_each(
+        &self,
+        x_m: f64,
+        y_m: f64,
+        h_m: f64,
+        each: impl FnMut(usize, &UpdraftParts),
+    ) -> FieldSample {
+        let (w_mps, nearest, parts) = self.w_nearest_parts(x_m, y_m, h_m, each);
+        // The nearest thermal's sample from the parts already computed: the same
+        // arithmetic as `updraft::evaluate` (its parts, then `we` from its own sink
+        // terms), so bit-for-bit the same, one evaluation fewer.
+        let sample = match parts {
+            Some(p) => {
+                let we_mps = updraft::environmental_sink_mps(
+                    self.model,
+                    self.sink,
+                    p.sink_source_m3ps,
+                    p.sink_area_m2,
+                );
+                UpdraftSample {
+                    w_mps: p.up_mps + we_mps * p.sink_weight,
+                    r2_m: p.r2_m,
+                    r1_m: p.r1_m,
+                    wc_mps: p.wc_mps,
+                    we_mps,
+                    shape_row: p.shape_row,
+                }
+            }
             None => UpdraftSample {
                 w_mps: 0.0,
                 r2_m: 0.0,

@@ -106,6 +106,20 @@ pub struct TickMessages {
     pub command: GuidanceCommand,
 }
 
+/// One tick's messages, the truth borrowed (what [`Pipeline::step_with`] hands out:
+/// [`run`] copies the ~700 B truth once, into the record, instead of through a
+/// [`TickMessages`]).
+#[derive(Debug, Clone, Copy)]
+struct TickRef<'a> {
+    tick: u64,
+    truth: &'a PlantTruth,
+    nav: Option<NavState>,
+    air: Option<AirData>,
+    energy: Option<EnergyRate>,
+    estimate: Option<ThermalEstimate>,
+    command: GuidanceCommand,
+}
+
 /// Every message of a whole run, per topic in tick order, and why it ended.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct RunRecord {
@@ -144,8 +158,8 @@ impl RunRecord {
         s
     }
 
-    fn push(&mut self, m: &TickMessages) {
-        self.truths.push(m.truth);
+    fn push(&mut self, m: TickRef<'_>) {
+        self.truths.push(*m.truth);
         self.navs.extend(m.nav);
         self.airs.extend(m.air);
         self.energies.extend(m.energy);
@@ -238,6 +252,20 @@ impl Pipeline {
 
     /// Runs one tick; `None` once the run has ended.
     pub fn step(&mut self) -> Option<TickMessages> {
+        self.step_with(|m| TickMessages {
+            tick: m.tick,
+            truth: *m.truth,
+            nav: m.nav,
+            air: m.air,
+            energy: m.energy,
+            estimate: m.estimate,
+            command: m.command,
+        })
+    }
+
+    /// Runs one tick and hands its messages to `emit`; `None` once the run has ended.
+    #[inline]
+    fn step_with<R>(&mut self, emit: impl FnOnce(TickRef<'_>) -> R) -> Option<R> {
         if self.end.is_some() {
             return None;
         }
@@ -279,15 +307,15 @@ impl Pipeline {
         } else if k >= self.last_tick {
             self.end = Some(RunEnd::DurationReached);
         }
-        Some(TickMessages {
+        Some(emit(TickRef {
             tick: k,
-            truth,
+            truth: &truth,
             nav: sensed.nav,
             air: sensed.air,
             energy,
             estimate,
             command,
-        })
+        }))
     }
 }
 
@@ -305,9 +333,7 @@ pub fn run(scenario: &Scenario) -> Result<RunRecord, PipelineError> {
         commands: Vec::with_capacity(n),
         end: None,
     };
-    while let Some(m) = p.step() {
-        rec.push(&m);
-    }
+    while p.step_with(|m| rec.push(m)).is_some() {}
     rec.end = p.end();
     Ok(rec)
 }

@@ -40,13 +40,50 @@ pub struct SensorOutput {
     pub air: Option<AirData>,
 }
 
+/// What the bridge keeps of a truth while it waits out the latency (the fields it
+/// measures: a ~200 B copy instead of the whole ~700 B `PlantTruth`).
+#[derive(Debug, Clone, Copy)]
+struct Sensed {
+    sim_time_ns: u64,
+    position_ned_m: [f64; 3],
+    velocity_ned_mps: [f64; 3],
+    roll_rad: f64,
+    pitch_rad: f64,
+    yaw_rad: f64,
+    body_rates_radps: [f64; 3],
+    airspeed_mps: f64,
+    alpha_rad: f64,
+    body_x_accel_mps2: f64,
+    power_w: f64,
+    drag_n: f64,
+}
+
+impl Sensed {
+    fn of(t: &PlantTruth) -> Self {
+        Self {
+            sim_time_ns: t.header.sim_time_ns,
+            position_ned_m: t.position_ned_m,
+            velocity_ned_mps: t.velocity_ned_mps,
+            roll_rad: t.roll_rad,
+            pitch_rad: t.pitch_rad,
+            yaw_rad: t.yaw_rad,
+            body_rates_radps: t.body_rates_radps,
+            airspeed_mps: t.airspeed_mps,
+            alpha_rad: t.alpha_rad,
+            body_x_accel_mps2: t.body_x_accel_mps2,
+            power_w: t.power_w,
+            drag_n: t.drag_n,
+        }
+    }
+}
+
 /// The sensor-bridge core.
 #[derive(Debug, Clone)]
 pub struct SensorBridge {
     figures: SensorFigures,
     rng: Pcg64Mcg,
     /// Truths waiting out the latency, oldest first.
-    queue: VecDeque<PlantTruth>,
+    queue: VecDeque<Sensed>,
     nav_seq: u64,
     air_seq: u64,
     dropped_nav: u64,
@@ -118,7 +155,7 @@ impl SensorBridge {
             .iter()
             .all(|v| v.is_finite());
         if finite {
-            self.queue.push_back(*truth);
+            self.queue.push_back(Sensed::of(truth));
         } else {
             self.rejected_inputs += 1;
         }
@@ -134,7 +171,7 @@ impl SensorBridge {
             self.dropped_nav += 1;
         } else {
             let header = Header {
-                sim_time_ns: src.header.sim_time_ns,
+                sim_time_ns: src.sim_time_ns,
                 tick: publish_tick,
                 seq: self.nav_seq,
             };
@@ -163,7 +200,7 @@ impl SensorBridge {
             self.dropped_air += 1;
         } else {
             let header = Header {
-                sim_time_ns: src.header.sim_time_ns,
+                sim_time_ns: src.sim_time_ns,
                 tick: publish_tick,
                 seq: self.air_seq,
             };

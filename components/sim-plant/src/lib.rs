@@ -118,6 +118,9 @@ struct Derived {
     theta_rad: f64,
     fx_mps2: f64,
     nearest: usize,
+    /// `(r2, wc)` of each thermal at the aircraft's height (they depend on the height
+    /// only), from the same evaluation as `w`: the truth's per-thermal figures.
+    columns: [(f64, f64); MAX_THERMALS],
 }
 
 /// The plant core.
@@ -129,9 +132,13 @@ pub struct Plant {
     cruise_airspeed_mps: f64,
     max_bank_rad: f64,
     airspeed_tau_s: f64,
-    bank_tau_s: f64,
     half_region_m: f64,
     dt_s: f64,
+    /// Exact first-order step factors `1 − exp(−Δt/τ)` of the bank, flight-path angle
+    /// and power lags (constant: computed once instead of three `exp` per tick).
+    lag_bank: f64,
+    lag_gamma: f64,
+    lag_power: f64,
     plant_hz: f64,
     field: ThermalField,
     /// Constant horizontal wind, north/east, m/s.
@@ -247,9 +254,11 @@ impl Plant {
             cruise_airspeed_mps: a.cruise_airspeed_mps,
             max_bank_rad: a.max_bank_deg.to_radians(),
             airspeed_tau_s: a.airspeed_tau_s,
-            bank_tau_s: a.bank_tau_s,
             half_region_m: f.region_size_m / 2.0,
             dt_s: scenario.plant_dt_s(),
+            lag_bank: lag(scenario.plant_dt_s(), a.bank_tau_s),
+            lag_gamma: lag(scenario.plant_dt_s(), GAMMA_TAU_S),
+            lag_power: lag(scenario.plant_dt_s(), POWER_TAU_S),
             plant_hz: scenario.clock.plant_hz,
             field,
             wind_ne_mps: [f.wind_north_mps, f.wind_east_mps],
@@ -311,7 +320,14 @@ impl Plant {
         let s = &self.state;
         let m = self.airframe.mass_kg;
         let h = -s.pos_ned_m[2];
-        let fs = self.field.updraft_at(s.pos_ned_m[0], s.pos_ned_m[1], h);
+        let mut columns = [(0.0, 0.0); MAX_THERMALS];
+        let fs = self
+            .field
+            .updraft_at_each(s.pos_ned_m[0], s.pos_ned_m[1], h, |i, p| {
+                if let Some(c) = columns.get_mut(i) {
+                    *c = (p.r2_m, p.wc_mps);
+                }
+            });
         let (w, grad) = (fs.w_mps, fs.gradient);
         let (sg, cg) = s.gamma_rad.sin_cos();
         let (sp, cp) = s.psi_rad.sin_cos();
@@ -349,6 +365,7 @@ impl Plant {
             theta_rad: theta,
             fx_mps2: ((thrust - drag) * ca + lift * sa) / m,
             nearest: fs.nearest,
+            columns,
         }
     }
 
@@ -409,16 +426,15 @@ impl Plant {
         let climb_d = (ALTITUDE_GAIN_PER_S * (self.hold_altitude_m - h)).min(MAX_CLIMB_MPS);
         let power_d = (s.va_mps * d.drag_n + m * G_MPS2 * climb_d).clamp(0.0, self.max_power_w);
 
-        let lag = |tau: f64| 1.0 - (-dt / tau).exp();
         let n = &mut self.state;
         n.pos_ned_m[0] += d.vel_ned_mps[0] * dt;
         n.pos_ned_m[1] += d.vel_ned_mps[1] * dt;
         n.pos_ned_m[2] += d.vel_ned_mps[2] * dt;
         n.va_mps = (s.va_mps + d.va_dot_mps2 * dt).max(1.0);
         n.psi_rad = wrap_pi(s.psi_rad + d.psi_dot_radps * dt);
-        n.phi_rad = s.phi_rad + lag(self.bank_tau_s) * (bank_cmd - s.phi_rad);
-        n.gamma_rad = s.gamma_rad + lag(GAMMA_TAU_S) * (gamma_d - s.gamma_rad);
-        n.power_w = s.power_w + lag(POWER_TAU_S) * (power_d - s.power_w);
+        n.phi_rad = s.phi_rad + self.lag_bank * (bank_cmd - s.phi_rad);
+        n.gamma_rad = s.gamma_rad + self.lag_gamma * (gamma_d - s.gamma_rad);
+        n.power_w = s.power_w + self.lag_power * (power_d - s.power_w);
         self.field.step(dt, &mut self.rng);
         let prev = self.derived;
         self.derived = self.derive();
@@ -429,7 +445,6 @@ impl Plant {
         let s = &self.state;
         let d = &self.derived;
         let m = self.airframe.mass_kg;
-        let h = -s.pos_ned_m[2];
         // Euler rates from the change since the previous tick.
         let (phi_dot, theta_dot) = match self.rates_prev {
             Some((pd, ps)) => (
@@ -447,16 +462,10 @@ impl Plant {
             -theta_dot * sphi + psi_dot * cth * cphi,
         ];
         let mut thermals = [ThermalTruth::default(); MAX_THERMALS];
+        // r2 and wc at the aircraft's height: `derive` got them from the field's
+        // evaluation at this state and field (what `evaluate` gives at r = 0).
         for (i, t) in self.field.thermals.iter().take(MAX_THERMALS).enumerate() {
-            let c = updraft_models::evaluate(
-                self.field.model,
-                0.0,
-                h,
-                t.zi_m,
-                t.wstar_mps,
-                t.gains(),
-                self.field.sink,
-            );
+            let (r2_m, wc_mps) = d.columns[i];
             thermals[i] = ThermalTruth {
                 x_m: t.x_m,
                 y_m: t.y_m,
@@ -466,8 +475,8 @@ impl Plant {
                 wstar_mps: t.wstar_mps,
                 strength_gain: t.strength_gain,
                 radius_gain: t.radius_gain,
-                r2_m: c.r2_m,
-                wc_mps: c.wc_mps,
+                r2_m,
+                wc_mps,
             };
         }
         let count = self.field.thermals.len().min(MAX_THERMALS);
@@ -511,6 +520,11 @@ impl Plant {
             thermals,
         }
     }
+}
+
+/// Step factor of an exact discrete first-order lag: `1 − exp(−Δt/τ)`.
+fn lag(dt_s: f64, tau_s: f64) -> f64 {
+    1.0 - (-dt_s / tau_s).exp()
 }
 
 fn wrap_pi(a: f64) -> f64 {

@@ -65,8 +65,12 @@ pub struct Guidance {
     waypoint_age_s: f64,
     /// Latest estimate received.
     estimate: Option<ThermalEstimate>,
-    /// Orbit radius chosen for the latest estimate, m.
+    /// Orbit radius chosen for the latest estimate, m (stale while
+    /// `orbit_pending_h_m` is set).
     orbit_radius_m: f64,
+    /// Height at which the latest estimate arrived, while its orbit radius is not yet
+    /// chosen: the search (25 updraft evaluations) runs only when the radius is used.
+    orbit_pending_h_m: Option<f64>,
     centring: bool,
     last_nav: Option<NavState>,
     last_truth_centre: Option<[f64; 2]>,
@@ -148,6 +152,7 @@ impl Guidance {
             waypoint_age_s: 0.0,
             estimate: None,
             orbit_radius_m: 0.0,
+            orbit_pending_h_m: None,
             centring: g.mode == GuidanceMode::Centring,
             last_nav: None,
             last_truth_centre: None,
@@ -168,7 +173,10 @@ impl Guidance {
 
     /// The orbit radius the core would fly now, m (0 before any estimate).
     pub fn orbit_radius_m(&self) -> f64 {
-        self.orbit_radius_m
+        match self.orbit_pending_h_m {
+            Some(h) => self.orbit_radius_for(h).unwrap_or(self.orbit_radius_m),
+            None => self.orbit_radius_m,
+        }
     }
 
     /// Handles one tick. `nav`: the tick's navigation state (`None` after a dropout: the
@@ -196,7 +204,9 @@ impl Guidance {
                 && e.r2_m.is_finite();
             if ok {
                 self.estimate = Some(*e);
-                self.choose_orbit_radius();
+                // The radius is chosen for this estimate at this height, when needed.
+                self.orbit_pending_h_m =
+                    Some(self.last_nav.map(|n| -n.position_ned_m[2]).unwrap_or(0.0));
             } else {
                 self.rejected_inputs += 1;
             }
@@ -239,6 +249,11 @@ impl Guidance {
         let (course_d, feed_forward_rate) = if self.centring {
             let e = self.estimate.expect("centring only with an estimate");
             let c = [e.state_mean[0], e.state_mean[1]];
+            if let Some(h) = self.orbit_pending_h_m.take()
+                && let Some(r) = self.orbit_radius_for(h)
+            {
+                self.orbit_radius_m = r;
+            }
             let r = self.orbit_radius_m;
             cmd.target_ne_m = c;
             cmd.orbit_radius_m = r;
@@ -318,16 +333,16 @@ impl Guidance {
     /// Orbit radius for the latest estimate: the fixed one, or the best expected climb
     /// over a search of radii between the tightest turn the bank limit (less a margin)
     /// allows and 1.5 r2.
-    fn choose_orbit_radius(&mut self) {
+    /// `None` (keep the last radius) without an estimate. `h`: the height at which
+    /// the estimate arrived.
+    fn orbit_radius_for(&self, h: f64) -> Option<f64> {
         let va = self.cruise_airspeed_mps;
         let bank_max = (self.max_bank_rad - ORBIT_BANK_MARGIN_DEG.to_radians()).max(0.1);
         let r_min = va * va / (G_MPS2 * bank_max.tan());
         if self.fixed_orbit_radius_m > 0.0 {
-            self.orbit_radius_m = self.fixed_orbit_radius_m.max(r_min);
-            return;
+            return Some(self.fixed_orbit_radius_m.max(r_min));
         }
-        let Some(e) = self.estimate else { return };
-        let h = self.last_nav.map(|n| -n.position_ned_m[2]).unwrap_or(0.0);
+        let e = self.estimate?;
         let zi = e.state_mean[4].max(1.0);
         let wstar = e.state_mean[5].max(0.0);
         let r2 = if e.r2_m > 0.0 { e.r2_m } else { 50.0 };
@@ -352,7 +367,7 @@ impl Guidance {
                 best = (climb, r);
             }
         }
-        self.orbit_radius_m = best.1;
+        Some(best.1)
     }
 }
 
