@@ -151,6 +151,20 @@ impl Soa {
             ws: vec![0.0; n],
         }
     }
+
+    /// The six state columns (each of length N), in state order, mutable.
+    fn cols_mut(&mut self) -> [&mut [f64]; NX] {
+        [
+            &mut self.x,
+            &mut self.y,
+            &mut self.u,
+            &mut self.v,
+            &mut self.zi,
+            &mut self.ws,
+        ]
+    }
+
+    /// The six state columns (each of length N), in state order.
     fn cols(&self) -> [&[f64]; NX] {
         [&self.x, &self.y, &self.u, &self.v, &self.zi, &self.ws]
     }
@@ -467,15 +481,7 @@ impl ThermalFilter {
         let per = if fused { 2 } else { 4 };
         let eps = &mut self.eps[..per * n];
         self.gauss.fill(eps);
-        let p = &mut self.p;
-        let (x, y, u, v, zi, ws) = (
-            &mut p.x[..n],
-            &mut p.y[..n],
-            &mut p.u[..n],
-            &mut p.v[..n],
-            &mut p.zi[..n],
-            &mut p.ws[..n],
-        );
+        let [x, y, u, v, zi, ws] = self.p.cols_mut();
         for i in 0..n {
             x[i] += u[i] * dt_s;
             y[i] += v[i] * dt_s;
@@ -650,23 +656,8 @@ impl ThermalFilter {
         let u0: f64 = self.rng.random();
         resample::low_variance(&self.w, u0, &mut self.idx);
         {
-            let (p, q) = (&self.p, &mut self.q);
-            let (px, py, pu, pv, pz, pw) = (
-                &p.x[..n],
-                &p.y[..n],
-                &p.u[..n],
-                &p.v[..n],
-                &p.zi[..n],
-                &p.ws[..n],
-            );
-            let (qx, qy, qu, qv, qz, qw) = (
-                &mut q.x[..n],
-                &mut q.y[..n],
-                &mut q.u[..n],
-                &mut q.v[..n],
-                &mut q.zi[..n],
-                &mut q.ws[..n],
-            );
+            let [px, py, pu, pv, pz, pw] = self.p.cols();
+            let [qx, qy, qu, qv, qz, qw] = self.q.cols_mut();
             for (m, &j) in self.idx[..n].iter().enumerate() {
                 // `low_variance` returns indices < n.
                 let j = (j as usize).min(n - 1);
@@ -787,18 +778,10 @@ impl ThermalFilter {
                 *e = l[(r, c)];
             }
         }
-        let p = &mut self.p;
         regularize::jitter_columns(
             &lt,
             eps,
-            [
-                &mut p.x[..n],
-                &mut p.y[..n],
-                &mut p.u[..n],
-                &mut p.v[..n],
-                &mut p.zi[..n],
-                &mut p.ws[..n],
-            ],
+            self.p.cols_mut(),
             MAX_DRIFT_SPEED_MPS,
             ZI_FLOOR_M,
             WSTAR_FLOOR_MPS,

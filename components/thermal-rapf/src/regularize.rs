@@ -198,53 +198,10 @@ pub fn covariance_factor(s: &Matrix6<f64>) -> (Matrix6<f64>, bool) {
 }
 
 multiversion! {
-/// `x += L ε` for every particle (`l` lower triangular as rows, `eps` six standard
-/// normals per particle, particle-major), then the drift speed capped at `max_speed`
-/// by scaling and `zi`, `w*` reflected above their floors. Branch-free, vectorised.
-#[allow(clippy::too_many_arguments)]
-pub fn jitter_all(
-    l: &[[f64; NX]; NX],
-    eps: &[f64],
-    cols: [&mut [f64]; NX],
-    max_speed: f64,
-    zi_floor: f64,
-    ws_floor: f64,
-) {
-    let [x, y, u, v, zi, ws] = cols;
-    let n = x.len();
-    let (y, u, v, zi, ws) = (&mut y[..n], &mut u[..n], &mut v[..n], &mut zi[..n], &mut ws[..n]);
-    let eps = &eps[..NX * n];
-    for i in 0..n {
-        let e = &eps[NX * i..NX * i + NX];
-        let j = |r: usize| {
-            let mut s = 0.0;
-            for c in 0..=r {
-                s += l[r][c] * e[c];
-            }
-            s
-        };
-        x[i] += j(0);
-        y[i] += j(1);
-        let (a, b) = (u[i] + j(2), v[i] + j(3));
-        let s2 = a * a + b * b;
-        let k = if s2 > max_speed * max_speed {
-            max_speed / s2.sqrt()
-        } else {
-            1.0
-        };
-        u[i] = a * k;
-        v[i] = b * k;
-        let z = zi[i] + j(4);
-        zi[i] = if z < zi_floor { (2.0 * zi_floor - z).max(zi_floor) } else { z };
-        let w = ws[i] + j(5);
-        ws[i] = if w < ws_floor { (2.0 * ws_floor - w).max(ws_floor) } else { w };
-    }
-}
-}
-
-multiversion! {
-/// [`jitter_all`] with the normals column-major: `eps[c * n + i]` is normal `c` of
-/// particle `i` (`n` particles). The same arithmetic per particle; contiguous columns
+/// `x += L ε` for every particle (`l` lower triangular as rows), then the drift speed
+/// capped at `max_speed` by scaling and `zi`, `w*` reflected above their floors, with
+/// the normals column-major: `eps[c * n + i]` is normal `c` of
+/// particle `i` (`n` particles). Contiguous columns
 /// let the loop run 4-wide (the particle-major layout does not vectorise: each lane
 /// would need a stride-6 gather). This is the filter's path.
 #[allow(clippy::too_many_arguments)]
@@ -348,6 +305,64 @@ pub fn jitter_columns(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `x += L ε` for every particle (`l` lower triangular as rows, `eps` six standard
+    /// normals per particle, particle-major), then the drift speed capped at `max_speed`
+    /// by scaling and `zi`, `w*` reflected above their floors: the plain particle-major
+    /// statement of what [`jitter_columns`] computes, kept as its test oracle.
+    #[allow(clippy::too_many_arguments)]
+    fn jitter_all(
+        l: &[[f64; NX]; NX],
+        eps: &[f64],
+        cols: [&mut [f64]; NX],
+        max_speed: f64,
+        zi_floor: f64,
+        ws_floor: f64,
+    ) {
+        let [x, y, u, v, zi, ws] = cols;
+        let n = x.len();
+        let (y, u, v, zi, ws) = (
+            &mut y[..n],
+            &mut u[..n],
+            &mut v[..n],
+            &mut zi[..n],
+            &mut ws[..n],
+        );
+        let eps = &eps[..NX * n];
+        for i in 0..n {
+            let e = &eps[NX * i..NX * i + NX];
+            let j = |r: usize| {
+                let mut s = 0.0;
+                for c in 0..=r {
+                    s += l[r][c] * e[c];
+                }
+                s
+            };
+            x[i] += j(0);
+            y[i] += j(1);
+            let (a, b) = (u[i] + j(2), v[i] + j(3));
+            let s2 = a * a + b * b;
+            let k = if s2 > max_speed * max_speed {
+                max_speed / s2.sqrt()
+            } else {
+                1.0
+            };
+            u[i] = a * k;
+            v[i] = b * k;
+            let z = zi[i] + j(4);
+            zi[i] = if z < zi_floor {
+                (2.0 * zi_floor - z).max(zi_floor)
+            } else {
+                z
+            };
+            let w = ws[i] + j(5);
+            ws[i] = if w < ws_floor {
+                (2.0 * ws_floor - w).max(ws_floor)
+            } else {
+                w
+            };
+        }
+    }
 
     #[test]
     fn jitter_columns_equals_jitter_all_on_transposed_normals() {
