@@ -13,6 +13,7 @@
 
 pub mod messages;
 pub mod scenario;
+pub mod scoring;
 pub mod topics;
 
 pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;

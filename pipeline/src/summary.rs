@@ -28,6 +28,7 @@
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
+use updraft_interfaces::scoring::{scored_thermal, truth_at};
 use updraft_interfaces::{EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate};
 use updraft_models::G_MPS2;
 
@@ -161,12 +162,6 @@ fn residual(values: &[f64]) -> Residual {
     }
 }
 
-/// The truth at or just before `sim_time_ns` (truths in time order).
-fn truth_at(truths: &[PlantTruth], sim_time_ns: u64) -> Option<&PlantTruth> {
-    let i = truths.partition_point(|t| t.header.sim_time_ns <= sim_time_ns);
-    i.checked_sub(1).map(|i| &truths[i])
-}
-
 /// Per-estimate errors against the truth.
 struct Scored {
     t_s: f64,
@@ -196,19 +191,10 @@ pub fn summarize(
         let Some(t) = truth_at(truths, e.header.sim_time_ns) else {
             continue;
         };
-        let n = (t.thermal_count as usize).min(t.thermals.len());
-        let (ex, ey) = (e.state_mean[0], e.state_mean[1]);
-        if n == 0 || !ex.is_finite() || !ey.is_finite() {
+        let Some(th) = scored_thermal(e, t) else {
             continue;
-        }
-        let th = t.thermals[..n]
-            .iter()
-            .min_by(|a, b| {
-                let da = (a.x_m - ex).hypot(a.y_m - ey);
-                let db = (b.x_m - ex).hypot(b.y_m - ey);
-                da.total_cmp(&db)
-            })
-            .expect("n > 0");
+        };
+        let (ex, ey) = (e.state_mean[0], e.state_mean[1]);
         scored.push(Scored {
             t_s: e.header.sim_time_s(),
             loc_m: (th.x_m - ex).hypot(th.y_m - ey),

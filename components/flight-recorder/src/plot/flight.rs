@@ -14,35 +14,11 @@ use super::{
 use crate::reader::FlightLog;
 use crate::record::ParticleCloud;
 
-const G_MPS2: f64 = 9.80665;
+use updraft_models::G_MPS2;
 /// Particle-cloud snapshots drawn on the map.
 const MAP_SNAPSHOTS: usize = 5;
 
-/// The truth sample for sim time `t_ns`: the last one at or before it (the truths are
-/// in time order; the first one if `t_ns` is earlier than all).
-pub fn truth_at(truths: &[PlantTruth], t_ns: u64) -> Option<&PlantTruth> {
-    if truths.is_empty() {
-        return None;
-    }
-    let i = truths.partition_point(|t| t.header.sim_time_ns <= t_ns);
-    Some(&truths[i.saturating_sub(1)])
-}
-
-/// The true thermal an estimate is scored against: of the truth's valid thermals, the
-/// one nearest to the estimated centre (the definition of `updraft_pipeline::summary`,
-/// so the plotted error is the summarised one).
-pub fn scored_thermal<'a>(e: &ThermalEstimate, t: &'a PlantTruth) -> Option<&'a ThermalTruth> {
-    let n = (t.thermal_count as usize).min(t.thermals.len());
-    let (ex, ey) = (e.state_mean[0], e.state_mean[1]);
-    if !(ex.is_finite() && ey.is_finite()) {
-        return None;
-    }
-    t.thermals[..n].iter().min_by(|a, b| {
-        (a.x_m - ex)
-            .hypot(a.y_m - ey)
-            .total_cmp(&(b.x_m - ex).hypot(b.y_m - ey))
-    })
-}
+pub use updraft_interfaces::scoring::{localization_error_m, scored_thermal, truth_at};
 
 /// The thermal the aircraft is in: the truth's `nearest_thermal` (index checked).
 pub fn target_thermal(t: &PlantTruth) -> Option<&ThermalTruth> {
@@ -51,13 +27,6 @@ pub fn target_thermal(t: &PlantTruth) -> Option<&ThermalTruth> {
         return None;
     }
     t.thermals.get((t.nearest_thermal as usize).min(n - 1))
-}
-
-/// Horizontal distance between the estimated centre and the scored thermal's centre, m.
-pub fn localization_error_m(e: &ThermalEstimate, t: &PlantTruth) -> Option<f64> {
-    let th = scored_thermal(e, t)?;
-    let d = (e.state_mean[0] - th.x_m).hypot(e.state_mean[1] - th.y_m);
-    d.is_finite().then_some(d)
 }
 
 /// What the figures are drawn from.

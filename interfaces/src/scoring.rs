@@ -1,0 +1,66 @@
+//! How an estimate is scored against the truth, written once: the run summary, the
+//! log plots and the campaign all use these.
+
+use crate::messages::{PlantTruth, ThermalEstimate, ThermalTruth};
+
+/// The truth sample for sim time `t_ns`: the last one at or before it (`truths` in
+/// time order); `None` if there is none that early.
+pub fn truth_at(truths: &[PlantTruth], t_ns: u64) -> Option<&PlantTruth> {
+    let i = truths.partition_point(|t| t.header.sim_time_ns <= t_ns);
+    i.checked_sub(1).map(|i| &truths[i])
+}
+
+/// The true thermal an estimate is scored against: of the truth's valid thermals (the
+/// count clamped to the array), the one nearest to the estimated centre. `None` with
+/// no thermal or a non-finite estimated centre.
+pub fn scored_thermal<'a>(e: &ThermalEstimate, t: &'a PlantTruth) -> Option<&'a ThermalTruth> {
+    let n = (t.thermal_count as usize).min(t.thermals.len());
+    let (ex, ey) = (e.state_mean[0], e.state_mean[1]);
+    if !(ex.is_finite() && ey.is_finite()) {
+        return None;
+    }
+    t.thermals[..n].iter().min_by(|a, b| {
+        (a.x_m - ex)
+            .hypot(a.y_m - ey)
+            .total_cmp(&(b.x_m - ex).hypot(b.y_m - ey))
+    })
+}
+
+/// Localization error: horizontal distance between the estimated centre and the
+/// scored thermal's centre, m.
+pub fn localization_error_m(e: &ThermalEstimate, t: &PlantTruth) -> Option<f64> {
+    let th = scored_thermal(e, t)?;
+    let d = (e.state_mean[0] - th.x_m).hypot(e.state_mean[1] - th.y_m);
+    d.is_finite().then_some(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn truth_lookup_and_nearest_thermal() {
+        let mk = |ns| {
+            let mut t = PlantTruth::default();
+            t.header.sim_time_ns = ns;
+            t
+        };
+        let ts = vec![mk(10), mk(20)];
+        assert!(truth_at(&ts, 5).is_none());
+        assert_eq!(truth_at(&ts, 15).unwrap().header.sim_time_ns, 10);
+        let mut t = PlantTruth {
+            thermal_count: 2,
+            ..Default::default()
+        };
+        t.thermals[0].x_m = 300.0;
+        t.thermals[1] = ThermalTruth {
+            x_m: 30.0,
+            y_m: 40.0,
+            ..Default::default()
+        };
+        let mut e = ThermalEstimate::default();
+        assert_eq!(localization_error_m(&e, &t), Some(50.0));
+        e.state_mean[0] = f64::NAN;
+        assert_eq!(localization_error_m(&e, &t), None);
+    }
+}
