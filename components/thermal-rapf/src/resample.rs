@@ -46,15 +46,7 @@ pub fn normalise(a: &[f64], s: &[f64], w: &mut [f64]) -> Option<f64> {
         *wi = l;
         sum += l;
     }
-    if !(sum > 0.0 && sum.is_finite()) {
-        w.fill(1.0 / n as f64);
-        return None;
-    }
-    let inv = 1.0 / sum;
-    for wi in w.iter_mut() {
-        *wi *= inv;
-    }
-    Some(m + sum.ln())
+    finish(w, m, sum)
 }
 
 multiversion! {
@@ -106,8 +98,17 @@ pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> {
         acc[0] += v;
     }
     let sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    finish(w, m, sum)
+}
+}
+
+/// The common end of [`normalise`] and [`normalise_exp`]: `w` (unnormalised
+/// likelihoods relative to `exp(m)`, summing to `sum`) scaled to sum 1, and
+/// `ln Σ = m + ln sum`; or, when the sum is 0 or not finite, `w` uniform and `None`.
+#[inline(always)]
+fn finish(w: &mut [f64], m: f64, sum: f64) -> Option<f64> {
     if !(sum > 0.0 && sum.is_finite()) {
-        w.fill(1.0 / n as f64);
+        w.fill(1.0 / w.len() as f64);
         return None;
     }
     let inv = 1.0 / sum;
@@ -115,7 +116,6 @@ pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> {
         *wi *= inv;
     }
     Some(m + sum.ln())
-}
 }
 
 /// Effective sample size `1 / Σ w²` of normalised weights.
