@@ -24,6 +24,7 @@ pub mod lockstep;
 pub mod progress;
 pub mod realtime;
 pub mod stats;
+pub mod tick_timer;
 
 pub use bus::{
     AckIn, AckOut, Bus, CloudIn, CloudOut, In, Out, Wake, Waker, qos, topic_index, wake_id,

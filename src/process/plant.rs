@@ -21,6 +21,7 @@ use updraft_interfaces::{
 };
 use updraft_runtime::health::{Counters, HealthReporter, state};
 use updraft_runtime::lockstep::RECORDER_WAKE_EVERY_TICKS;
+use updraft_runtime::tick_timer::TickTimer;
 use updraft_runtime::{
     AckIn, Barrier, ClockMode, ComponentId, EventLoop, Exit, Flow, In, Out, RuntimeError, Waker,
     Wakeup, realtime, topic_index, wake_id,
@@ -32,9 +33,11 @@ use super::{Ending, ProcessConfig};
 /// Realtime: a tick is on time if it started less than this late.
 pub const ON_TIME_TOLERANCE: Duration = Duration::from_millis(1);
 
-/// Realtime: the last stretch before a tick is slept precisely rather than waited on
-/// the WaitSet (whose timeouts are whole milliseconds, rounded up).
-pub const PRECISE_WAIT: Duration = Duration::from_millis(2);
+/// Realtime: the last stretch before a tick is slept on the [`TickTimer`] rather than
+/// waited on the WaitSet (whose timeouts are whole milliseconds, rounded up, and armed
+/// on one CPU only). Long enough that a CPU stalling at the start of the stretch
+/// rarely outlasts it, at most half a tick so signals are still seen every tick.
+pub const PRECISE_WAIT: Duration = Duration::from_millis(8);
 
 /// Realtime: how long the plant waits after its last tick for the others to finish.
 pub const REALTIME_DRAIN_TIMEOUT: Duration = Duration::from_secs(5);
@@ -68,6 +71,8 @@ struct PlantShell {
     end_wall: Option<Instant>,
     last_sim_ns: u64,
     recorder_poked_for: Option<u64>,
+    /// Realtime: the tick deadlines' redundant wake-up.
+    timer: Option<TickTimer>,
 }
 
 impl PlantShell {
@@ -251,12 +256,17 @@ impl PlantShell {
             return Ok(Flow::WaitUntil(end_wall + REALTIME_DRAIN_TIMEOUT));
         }
         let due = t0 + dt.mul_f64(self.next as f64);
+        let precise = PRECISE_WAIT.min(dt / 2);
         let mut now = Instant::now();
-        if now < due && due - now <= PRECISE_WAIT {
+        if now < due && due - now <= precise {
             // iceoryx2's WaitSet waits in whole milliseconds (epoll), rounded up; the
-            // last stretch before a tick is a precise sleep (nanosleep) instead, so
-            // ticks start on time. This is the clock itself, not a polling loop.
-            std::thread::sleep(due - now);
+            // last stretch before a tick is a precise sleep instead, on timers armed on
+            // every CPU, so ticks start on time. This is the clock itself, not a
+            // polling loop.
+            match &mut self.timer {
+                Some(t) => t.sleep_until(due),
+                None => std::thread::sleep(due - now),
+            }
             now = Instant::now();
             // What arrived during the sleep arrived before the tick: take it, or an
             // answer that was in time would be counted missing now and late later.
@@ -281,7 +291,7 @@ impl PlantShell {
         // Wake (on the WaitSet) a little before the next tick, then sleep precisely.
         let next_due = t0 + dt.mul_f64(self.next as f64);
         Ok(Flow::WaitUntil(
-            next_due.checked_sub(PRECISE_WAIT).unwrap_or(next_due),
+            next_due.checked_sub(precise).unwrap_or(next_due),
         ))
     }
 
@@ -358,9 +368,17 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         end_wall: None,
         last_sim_ns: 0,
         recorder_poked_for: None,
+        timer: None,
     };
     let wake = bus.wake_listener(me.name())?;
     if cfg.clock == ClockMode::Realtime {
+        // Before locking memory, so the helpers' stacks are locked too.
+        let timer = TickTimer::new(realtime::fifo_priority(me));
+        match timer.helper_cpus() {
+            [] => eprintln!("note: sim-plant: realtime: tick timer on one CPU only"),
+            cpus => eprintln!("sim-plant: realtime: tick timer on CPUs {cpus:?}"),
+        }
+        shell.timer = Some(timer);
         // Every port is mapped by now: keep it all resident so no tick waits on a
         // page fault. A refusal is a note; the on-time figures show any cost.
         match realtime::lock_memory() {
