@@ -1,6 +1,6 @@
 //! Localisation and strength errors of the four filters on the synthetic stream.
 //!
-//! `cargo run --release -p updraft-thermal-rapf --example accuracy -- [particles] [seeds] [seconds] [passes|circle]`
+//! `cargo run --release -p updraft-thermal-rapf --example accuracy -- [particles] [seeds] [seconds] [passes|circle|orbit]`
 //! prints, per filter kind, the mean ± standard deviation over seeds of the RMS
 //! localisation error and of the strength error (W) over the steady-state window
 //! (after 120 s), the mean trust, and the error when locked.
@@ -15,7 +15,7 @@ fn main() {
     let particles: u32 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(600);
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(10);
     let seconds: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(600.0);
-    let circle = args.get(4).map(|s| s == "circle").unwrap_or(false);
+    let path = args.get(4).map(String::as_str).unwrap_or("passes");
     // Optional overrides `key=value` of k1, k2_w, regularization_gain, alpha_slow,
     // alpha_fast, drift_sigma_mps, zi_sigma_m, wstar_sigma_mps, and
     // `noise_scale=prediction|measurement`, after the positional arguments.
@@ -46,7 +46,9 @@ fn main() {
         let (mut loc, mut stren, mut trust, mut locked_err, mut locked_n, mut n_all) =
             (vec![], vec![], 0.0, 0.0, 0.0, 0.0);
         for seed in 0..seeds {
-            let base = if circle {
+            let base = if path == "orbit" {
+                SyntheticConfig::stationary_orbit()
+            } else if path == "circle" {
                 SyntheticConfig::stationary_circle()
             } else {
                 SyntheticConfig::default()

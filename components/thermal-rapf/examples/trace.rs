@@ -1,5 +1,5 @@
 //! Prints the estimate against the truth every 5 s for one run (debugging aid):
-//! `cargo run --release -p updraft-thermal-rapf --example trace -- [circle|passes] [seconds]`.
+//! `cargo run --release -p updraft-thermal-rapf --example trace -- [circle|orbit|passes] [seconds]`.
 
 use updraft_interfaces::FilterConfig;
 use updraft_thermal_rapf::ThermalFilter;
@@ -7,7 +7,9 @@ use updraft_thermal_rapf::synthetic::{SyntheticConfig, SyntheticStream};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let syn = if a.get(1).map(|s| s == "circle").unwrap_or(true) {
+    let syn = if a.get(1).is_some_and(|s| s == "orbit") {
+        SyntheticConfig::stationary_orbit()
+    } else if a.get(1).map(|s| s == "circle").unwrap_or(true) {
         SyntheticConfig::stationary_circle()
     } else {
         SyntheticConfig::default()

@@ -301,8 +301,11 @@ fn pass1(c: &Consts, xt: f64, yt: f64, zi_m: f64, wstar_mps: f64) -> (f64, f64, 
     let rho = r / hg.r2;
     let (k3, _, row) = row_consts(hg.s);
     let a = (rho + k3).abs();
+    // `max` maps a NaN to 0, so `f` is finite and in [0, NODES − 0.5].
     let f = (a * INV_STEP).max(0.0).min(NODES as f64 - 0.5);
-    let i = f as i32;
+    // SAFETY: `f` is finite and within i32's range (above). The unchecked conversion
+    // vectorises (`as` saturates and maps NaN, which needs scalar checks per lane).
+    let i: i32 = unsafe { f.to_int_unchecked() };
     let frac = f - i as f64;
     (hg.r2, r, cz, row * NODES as u32 + i as u32, frac)
 }

@@ -79,6 +79,21 @@ impl Default for SyntheticConfig {
 }
 
 impl SyntheticConfig {
+    /// A stationary thermal and an orbit around it: a circle of radius 50 m whose
+    /// centre is 20 m from the thermal's, so every lap sees the thermal from all sides
+    /// at 30–70 m (the geometry of a glider centring a thermal it has not quite got).
+    pub fn stationary_orbit() -> Self {
+        SyntheticConfig {
+            path: Path::Circle {
+                centre_x_m: 20.0,
+                centre_y_m: 0.0,
+                radius_m: 50.0,
+            },
+            start: [-30.0, 0.0, 300.0, std::f64::consts::FRAC_PI_2],
+            ..Self::stationary_circle()
+        }
+    }
+
     /// A stationary thermal (no drift, no noise processes) at the origin, observed on
     /// a fixed circle through it: radius 60 m, centred 60 m north of the thermal, so
     /// the aircraft crosses the thermal's centre once a lap (31 s) and sees it from 0
