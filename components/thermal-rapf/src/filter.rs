@@ -29,7 +29,13 @@
 //!    (step 6: one 6-D draw with covariance `h² S + diag(0, 0, q, q, 0, 0)`); that is
 //!    exact in law because the drift noise of this update does not enter this update's
 //!    weights (`xT`, `yT` advance with the old drift), and copies of a resampled particle
-//!    now get independent drift noise.
+//!    now get independent drift noise. Likewise the `zi`, `w*` walk of the *next*
+//!    interval (one update period) rides on this update's jitter (covariance
+//!    `+ diag(0, 0, q, q, δzi², δw*²)`): independent Gaussians added to the same
+//!    resampled particles before the next weighing, so the same law; `propagate` draws
+//!    only what a longer interval (a postponed update) needs beyond the period. (A
+//!    shorter one, the second update after a start off the update grid, gets the full
+//!    period's walk: slightly more noise, once.)
 //! 3. **Weigh**: Gaussian likelihood of the block Ėa given each particle (see
 //!    [`crate::observation`], gradient term included; for the reference model the whole
 //!    set at once, [`crate::batch`]: tabulated bell, vectorised), normalised without a per-particle
@@ -217,6 +223,9 @@ pub struct ThermalFilter {
     /// Per-component variance of this update's drift noise, m²/s², when it is fused
     /// into the regularization jitter (regularized kinds); 0 otherwise.
     uv_var: f64,
+    /// Length of the next interval whose zi, w* walk the last jitter already added, s
+    /// (regularized kinds; 0 otherwise).
+    walk_ahead_s: f64,
     p: Soa,
     /// Back buffer of resampling; after an update it holds the weighted set of that
     /// update (before resampling), whose weights are in `w`.
@@ -344,6 +353,7 @@ impl ThermalFilter {
             })),
             eps: vec![0.0; NX * n],
             uv_var: 0.0,
+            walk_ahead_s: 0.0,
             p: Soa::new(n),
             q: Soa::new(n),
             a: vec![0.0; n],
@@ -467,9 +477,8 @@ impl ThermalFilter {
     }
 
     fn propagate(&mut self, dt_s: f64) {
-        let scale2 = dt_s / (self.period_ns as f64 * 1e-9);
-        let scale = scale2.sqrt();
-        let (sz, sw) = (self.zi_sigma_m * scale, self.wstar_sigma_mps * scale);
+        let period_s = self.period_ns as f64 * 1e-9;
+        let scale2 = dt_s / period_s;
         // Drift noise: an isotropic 2-D Gaussian with σ = δdrift/√2 per component, the
         // same covariance (δdrift²/2 · I) as MODEL.md's |ε| ~ N(0, δdrift²) along a
         // uniformly random direction. Regularized kinds fuse it into this update's
@@ -477,8 +486,16 @@ impl ThermalFilter {
         // drift), so it costs no draws here.
         let uv_var = 0.5 * self.drift_sigma_mps * self.drift_sigma_mps * scale2;
         let fused = self.kind.is_regularized();
+        // The zi, w* walk over this interval, less what the last jitter already added.
+        let walk_s = (dt_s - std::mem::take(&mut self.walk_ahead_s)).max(0.0);
+        let walk_scale = (walk_s / period_s).sqrt();
+        let (sz, sw) = (
+            self.zi_sigma_m * walk_scale,
+            self.wstar_sigma_mps * walk_scale,
+        );
+        let walk = walk_s > 0.0 && (sz > 0.0 || sw > 0.0);
         let n = self.n;
-        let per = if fused { 2 } else { 4 };
+        let per = usize::from(walk) * 2 + usize::from(!fused) * 2;
         let eps = &mut self.eps[..per * n];
         self.gauss.fill(eps);
         let [x, y, u, v, zi, ws] = self.p.cols_mut();
@@ -486,11 +503,13 @@ impl ThermalFilter {
             x[i] += u[i] * dt_s;
             y[i] += v[i] * dt_s;
         }
-        let (ez, rest) = eps.split_at(n);
-        let (ew, euv) = rest.split_at(n);
-        for i in 0..n {
-            zi[i] = reflect_above(zi[i] + sz * ez[i], ZI_FLOOR_M);
-            ws[i] = reflect_above(ws[i] + sw * ew[i], WSTAR_FLOOR_MPS);
+        let (ewalk, euv) = eps.split_at(usize::from(walk) * 2 * n);
+        if walk {
+            let (ez, ew) = ewalk.split_at(n);
+            for i in 0..n {
+                zi[i] = reflect_above(zi[i] + sz * ez[i], ZI_FLOOR_M);
+                ws[i] = reflect_above(ws[i] + sw * ew[i], WSTAR_FLOOR_MPS);
+            }
         }
         if fused {
             self.uv_var = uv_var;
@@ -678,8 +697,21 @@ impl ThermalFilter {
                 self.covariance_fallbacks += 1;
             }
             let h = self.regularization_gain * regularize::h_opt(n);
-            let l = regularize::fused_factor(h, &d, self.uv_var);
+            // The next interval's zi, w* walk rides on this jitter (one update period
+            // ahead; `propagate` adds what a longer interval needs): exact in law, the
+            // walk and the jitter being independent Gaussians added to the same
+            // resampled particles before the next weighing.
+            let q = [
+                0.0,
+                0.0,
+                self.uv_var,
+                self.uv_var,
+                self.zi_sigma_m * self.zi_sigma_m,
+                self.wstar_sigma_mps * self.wstar_sigma_mps,
+            ];
+            let l = regularize::fused_factor(h, &d, q);
             self.regularize_all(&l);
+            self.walk_ahead_s = self.period_ns as f64 * 1e-9;
         }
 
         let mut injected = 0usize;

@@ -142,29 +142,30 @@ pub fn weighted_mean_cov(cols: [&[f64]; NX], w: &[f64]) -> (Vector6<f64>, Matrix
 }
 
 /// The factor `L` (lower triangular) of the fused per-particle noise
-/// `h² D Dᵀ + diag(0, 0, q, q, 0, 0)`: the regularization jitter plus the drift noise
-/// of the same update (`q` per component), in one draw of six normals. With `q = 0`
-/// it is `h D`. If the sum has no Cholesky factor (`h = 0`, where this is exact, or
-/// rounding), `h D` with the drift rows and columns replaced by the diagonal
-/// `√(q + h² (DDᵀ)ᵢᵢ)` (the drift's variances kept, its correlations dropped).
-pub fn fused_factor(h: f64, d: &Matrix6<f64>, q: f64) -> Matrix6<f64> {
+/// `h² D Dᵀ + diag(q)`: the regularization jitter plus independent process noise of
+/// variance `q[k]` on state `k` (the drift noise of this update, the `zi`, `w*` walk of
+/// the next interval), in one draw of six normals. With `q = 0` it is `h D`. If the
+/// sum has no Cholesky factor (`h = 0`, where this is exact, or rounding), `h D` with
+/// the rows of the noisy states replaced by the diagonal `√(q + h² (DDᵀ)ᵢᵢ)` (their
+/// variances kept, their correlations dropped).
+pub fn fused_factor(h: f64, d: &Matrix6<f64>, q: [f64; NX]) -> Matrix6<f64> {
     let hd = d * h;
-    if q <= 0.0 {
+    if q.iter().all(|&v| v <= 0.0) {
         return hd;
     }
     let mut c = hd * hd.transpose();
-    c[(2, 2)] += q;
-    c[(3, 3)] += q;
+    for (k, &v) in q.iter().enumerate() {
+        c[(k, k)] += v.max(0.0);
+    }
     if c.iter().all(|v| v.is_finite())
         && let Some(ch) = c.cholesky()
     {
         return ch.l();
     }
     let mut l = hd;
-    for k in [2, 3] {
+    for k in (0..NX).filter(|&k| q[k] > 0.0) {
         for j in 0..NX {
             l[(k, j)] = 0.0;
-            l[(j, k)] = if j == k { 0.0 } else { l[(j, k)] };
         }
         l[(k, k)] = c[(k, k)].max(0.0).sqrt();
     }

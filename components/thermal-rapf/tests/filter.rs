@@ -174,33 +174,41 @@ fn observation_model_matches_models_energy_equation() {
 }
 
 /// The circle (radius 60 m, over the centre once a lap) is the hard geometry: one
-/// crossing every 31 s leaves the drift states weakly observed and the centre drifts
-/// off the path. Reached: 40.5 ± 4.1 m RMS over 20 seeds × 600 s (the accuracy
-/// example, `circle`; random passes: 4.4 m). Stated distance: 45 m, about half
-/// the thermal's radius r2 ≈ 81 m, down from the 300 m generation disc.
+/// crossing every 31 s leaves a thermal farther out with a larger r2 nearly as good a
+/// fit (the estimate settles ≈ 40 m beyond the true centre, away from the circle:
+/// 39.6 ± 4.0 m RMS over 20 seeds × 600 s in the accuracy example, `circle`; random
+/// passes: 4.6 m). Measured here, 8 filter seeds × 240 s: see the assertion message.
+/// Stated distance: median RMS over the window < 45 m (about half the thermal's
+/// radius r2 ≈ 81 m, from the 300 m generation disc), every seed < 60 m.
 #[test]
 fn stationary_thermal_on_a_fixed_circle_converges_within_45_m() {
-    let out = run(
-        &config(FilterKind::Rapf, 600),
-        SyntheticConfig::stationary_circle(),
-        11,
-        180.0,
-    );
-    let tail: Vec<f64> = out
-        .iter()
-        .filter(|(e, _)| e.header.sim_time_s() >= 120.0)
-        .map(|(e, t)| error_m(e, t))
-        .collect();
-    let rms = (tail.iter().map(|d| d * d).sum::<f64>() / tail.len() as f64).sqrt();
-    let worst = tail.iter().cloned().fold(0.0, f64::max);
-    assert!(
-        rms < 45.0,
-        "RMS error over 120..180 s: {rms:.2} m (worst {worst:.1})"
-    );
-    assert!(worst < 80.0, "worst {worst:.1} m");
-    let last = &out.last().unwrap().0;
-    // Strength within 20 % of the truth (wc ≈ 2.74 m/s at 300 m).
-    assert!((last.wc_mps - 2.74).abs() < 0.55, "wc {}", last.wc_mps);
+    let mut rms_by_seed = Vec::new();
+    let mut wc_last = Vec::new();
+    for seed in 0..8 {
+        let out = run(
+            &config(FilterKind::Rapf, 600),
+            SyntheticConfig::stationary_circle(),
+            seed,
+            240.0,
+        );
+        let tail: Vec<f64> = out
+            .iter()
+            .filter(|(e, _)| e.header.sim_time_s() >= 120.0)
+            .map(|(e, t)| error_m(e, t))
+            .collect();
+        rms_by_seed.push((tail.iter().map(|d| d * d).sum::<f64>() / tail.len() as f64).sqrt());
+        wc_last.push(out.last().unwrap().0.wc_mps);
+    }
+    let mut sorted = rms_by_seed.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = 0.5 * (sorted[3] + sorted[4]);
+    let msg = format!("RMS over 120..240 s by seed: {rms_by_seed:.1?}, median {median:.1} m");
+    eprintln!("{msg}; final wc {wc_last:.2?}");
+    assert!(median < 45.0, "{msg}");
+    assert!(sorted[7] < 60.0, "{msg}");
+    // Strength within 20 % of the truth (wc ≈ 2.74 m/s at 300 m) for most seeds.
+    let good = wc_last.iter().filter(|w| (*w - 2.74).abs() < 0.55).count();
+    assert!(good >= 6, "final wc by seed {wc_last:.2?}");
 }
 
 #[test]
@@ -332,7 +340,7 @@ fn jitter_covariance_is_h2_s() {
     let h = 0.15 * regularize::h_opt(600);
     // The filter's own path: the fused factor (no drift noise here) and the
     // column-major jitter, on particles far from the speed cap and the floors.
-    let l = regularize::fused_factor(h, &d, 0.0);
+    let l = regularize::fused_factor(h, &d, [0.0; 6]);
     let rows: [[f64; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| l[(r, c)]));
     let n = 200_000;
     let eps: Vec<f64> = (0..6 * n)
