@@ -64,153 +64,71 @@ pub fn sum(x: &[f64]) -> f64 {
     lanes_sum(acc)
 }
 
-/// The first pass of [`weighted_moments`]: `Σ w`, `Σ w x` per state, `Σ w e` per
-/// extra, `Σ w²`.
-struct WeightedSums {
-    w: f64,
-    wx: [f64; NX],
-    we: [f64; 3],
-    w2: f64,
-}
-
-/// All eleven sums of [`WeightedSums`] in one loop: eleven independent sums per step
-/// instead of eleven loops each one latency chain. Per lane the same operations in the
-/// same order as the separate sums (`Σ wᵢ xᵢ` in four lanes, the remainder in lane 0, like
-/// [`sum`]): bit-identical to them.
+/// `Σ wᵢ xᵢ`.
 #[inline(always)]
-fn weighted_sums(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> WeightedSums {
-    let n = w.len();
-    let cols = cols.map(|c| &c[..n]);
-    let extra = extra.map(|e| &e[..n]);
-    let n4 = n - n % LANES;
-    let (mut aw, mut aw2) = ([0.0; LANES], [0.0; LANES]);
-    let mut ax = [[0.0; LANES]; NX];
-    let mut ae = [[0.0; LANES]; 3];
-    let wg = w[..n4].as_chunks::<LANES>().0;
-    for (g, wv) in wg.iter().enumerate() {
-        let r = g * LANES..g * LANES + LANES;
+fn wsum(w: &[f64], x: &[f64]) -> f64 {
+    let x = &x[..w.len()];
+    let mut acc = [0.0; LANES];
+    let (wc, xc) = (w.chunks_exact(LANES), x.chunks_exact(LANES));
+    let (wr, xr) = (wc.remainder(), xc.remainder());
+    for (wc, xc) in wc.zip(xc) {
         for l in 0..LANES {
-            aw[l] += wv[l];
-            aw2[l] += wv[l] * wv[l];
-        }
-        for k in 0..NX {
-            let x = &cols[k][r.clone()];
-            for l in 0..LANES {
-                ax[k][l] += wv[l] * x[l];
-            }
-        }
-        for k in 0..3 {
-            let e = &extra[k][r.clone()];
-            for l in 0..LANES {
-                ae[k][l] += wv[l] * e[l];
-            }
+            acc[l] += wc[l] * xc[l];
         }
     }
-    for i in n4..n {
-        aw[0] += w[i];
-        aw2[0] += w[i] * w[i];
-        for k in 0..NX {
-            ax[k][0] += w[i] * cols[k][i];
-        }
-        for k in 0..3 {
-            ae[k][0] += w[i] * extra[k][i];
-        }
+    for (w, x) in wr.iter().zip(xr) {
+        acc[0] += w * x;
     }
-    WeightedSums {
-        w: lanes_sum(aw),
-        wx: ax.map(lanes_sum),
-        we: ae.map(lanes_sum),
-        w2: lanes_sum(aw2),
-    }
+    lanes_sum(acc)
 }
 
-/// Particles per block of [`centred_products`]: its two blocks of centred columns
-/// (2 × 6 × 256 × 8 B = 24 KiB, on the stack) stay in the L1 cache.
-const MOMENT_BLOCK: usize = 256;
-
-/// `Σ wᵢ (aᵢ − ma)(bᵢ − mb) · inv` for every pair of states: the covariance.
-///
-/// Block by block, the centred columns `aᵢ − ma` and their weighted copies
-/// `wᵢ (aᵢ − ma)` are formed once, so each of the 21 products is one multiply-add
-/// per particle instead of two subtractions and two multiplications. Same operations
-/// in the same order per lane as the direct sum `Σ w (a − ma)(b − mb)` (`(w (a − ma)) (b − mb)`, lane `i mod 4`,
-/// the remainder in lane 0): bit-identical to it.
+/// `Σ wᵢ (aᵢ − ma)(bᵢ − mb)`.
 #[inline(always)]
-fn centred_products(cols: [&[f64]; NX], mean: &Vector6<f64>, w: &[f64], inv: f64) -> Matrix6<f64> {
-    const PAIRS: usize = NX * (NX + 1) / 2;
-    let n = w.len();
-    let cols = cols.map(|c| &c[..n]);
-    let n4 = n - n % LANES;
-    let mut acc = [[0.0; LANES]; PAIRS];
-    let mut c = [[0.0; MOMENT_BLOCK]; NX];
-    let mut wc = [[0.0; MOMENT_BLOCK]; NX];
-    let mut start = 0;
-    while start < n4 {
-        let len = MOMENT_BLOCK.min(n4 - start);
-        let wb = &w[start..start + len];
-        for k in 0..NX {
-            let xb = &cols[k][start..start + len];
-            let (ck, wck) = (&mut c[k][..len], &mut wc[k][..len]);
-            for i in 0..len {
-                let d = xb[i] - mean[k];
-                ck[i] = d;
-                wck[i] = wb[i] * d;
-            }
-        }
-        // Row by row (state `a` against every `b ≥ a`): up to six independent sums
-        // per step, so the adds are not one long latency chain per pair.
-        let mut p0 = 0;
-        for a in 0..NX {
-            let wa = wc[a][..len].as_chunks::<LANES>().0;
-            let row = &mut acc[p0..p0 + NX - a];
-            for (g, x) in wa.iter().enumerate() {
-                for (j, ap) in row.iter_mut().enumerate() {
-                    let y = &c[a + j][g * LANES..g * LANES + LANES];
-                    for l in 0..LANES {
-                        ap[l] += x[l] * y[l];
-                    }
-                }
-            }
-            p0 += NX - a;
-        }
-        start += len;
-    }
-    let mut cov = Matrix6::zeros();
-    let mut p = 0;
-    for a in 0..NX {
-        for b in a..NX {
-            let ap = &mut acc[p];
-            for i in n4..n {
-                ap[0] += w[i] * (cols[a][i] - mean[a]) * (cols[b][i] - mean[b]);
-            }
-            let v = lanes_sum(*ap) * inv;
-            cov[(a, b)] = v;
-            cov[(b, a)] = v;
-            p += 1;
+fn wcov(w: &[f64], a: &[f64], ma: f64, b: &[f64], mb: f64) -> f64 {
+    let (a, b) = (&a[..w.len()], &b[..w.len()]);
+    let mut acc = [0.0; LANES];
+    let (wc, ac, bc) = (
+        w.chunks_exact(LANES),
+        a.chunks_exact(LANES),
+        b.chunks_exact(LANES),
+    );
+    let (wr, ar, br) = (wc.remainder(), ac.remainder(), bc.remainder());
+    for ((wc, ac), bc) in wc.zip(ac).zip(bc) {
+        for l in 0..LANES {
+            acc[l] += wc[l] * (ac[l] - ma) * (bc[l] - mb);
         }
     }
-    cov
+    for ((w, a), b) in wr.iter().zip(ar).zip(br) {
+        acc[0] += w * (a - ma) * (b - mb);
+    }
+    lanes_sum(acc)
 }
 
 multiversion! {
 /// Weighted moments of `cols[k][i]` (state `k` of particle `i`) and of three extra
 /// per-particle quantities, weights `w` (normalised or not). Two passes (means, then
-/// centred products, [`centred_products`]) for accuracy, each a set of short
-/// vectorisable reductions over contiguous columns.
+/// centred products) for accuracy, each a set of short vectorisable reductions over
+/// contiguous columns.
 pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Moments {
-    let s = weighted_sums(cols, extra, w);
-    let wtot = s.w;
+    let wtot = sum(w);
     let inv = if wtot > 0.0 { 1.0 / wtot } else { 0.0 };
     let mut mean = Vector6::zeros();
     for k in 0..NX {
-        mean[k] = s.wx[k] * inv;
+        mean[k] = wsum(w, cols[k]) * inv;
     }
-    let cov = centred_products(cols, &mean, w, inv);
+    let mut cov = Matrix6::zeros();
+    for a in 0..NX {
+        for b in a..NX {
+            let v = wcov(w, cols[a], mean[a], cols[b], mean[b]) * inv;
+            cov[(a, b)] = v;
+            cov[(b, a)] = v;
+        }
+    }
     Moments {
         mean,
         cov,
-        extra_mean: s.we.map(|v| v * inv),
-        sum_w2: s.w2 * inv * inv,
+        extra_mean: extra.map(|e| wsum(w, e) * inv),
+        sum_w2: wsum(w, w) * inv * inv,
     }
 }
 }
