@@ -432,7 +432,28 @@ fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc:
         frac[i] = e;
     }
     let (g, dg) = (&mut sc.g[..n], &mut sc.dg[..n]);
-    for i in 0..n {
+    // Four particles at a time: four row loads, transposed into coefficient vectors,
+    // so the polynomials run 4-wide (per particle the same operations in the same
+    // order as one at a time).
+    let n4 = n - n % 4;
+    {
+        let (g4, _) = g[..n4].as_chunks_mut::<4>();
+        let (dg4, _) = dg[..n4].as_chunks_mut::<4>();
+        let (p4, _) = pos[..n4].as_chunks::<4>();
+        let (f4, _) = frac[..n4].as_chunks::<4>();
+        for q in 0..n4 / 4 {
+            let rows: [[f64; 4]; 4] =
+                std::array::from_fn(|l| t.coef[p4[q][l] as usize & (LEN - 1)]);
+            let c: [[f64; 4]; 4] = std::array::from_fn(|k| std::array::from_fn(|l| rows[l][k]));
+            let tt = f4[q];
+            for l in 0..4 {
+                g4[q][l] = c[0][l] + tt[l] * (c[1][l] + tt[l] * (c[2][l] + tt[l] * c[3][l]));
+                dg4[q][l] =
+                    (c[1][l] + tt[l] * (2.0 * c[2][l] + tt[l] * (3.0 * c[3][l]))) * INV_STEP;
+            }
+        }
+    }
+    for i in n4..n {
         let co = &t.coef[pos[i] as usize & (LEN - 1)];
         let tt = frac[i];
         g[i] = co[0] + tt * (co[1] + tt * (co[2] + tt * co[3]));
