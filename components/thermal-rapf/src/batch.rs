@@ -4,32 +4,39 @@
 //! Same algebra as [`crate::observation::reference_w_grad`] + `particle_observation`
 //! (value, analytic gradient, `h`), restructured for speed:
 //!
+//! - **Single precision inside.** The particle columns and the outputs are `f64`; the
+//!   kernel converts each particle's offsets from the aircraft (`dx`, `dy`, taken in
+//!   `f64`), `zi` and `w*` to `f32` and evaluates in `f32`: eight lanes per AVX2 vector
+//!   instead of four, and single-precision divisions and square roots are several
+//!   times cheaper. Measured against the exact `f64` one-particle path (test
+//!   `batch_matches_exact_observation_and_paths_agree`): the predicted Ėa within
+//!   2.9e-5 of `m g wc + 1 W` (≈ 2e-3 W in a 3 m/s core, three orders below the noise
+//!   floor `K2` = 2 W), `r2` within 9.3e-7 relative, `wc` within 1.7e-5 relative
+//!   (absolute below 0.1 m/s).
 //! - **The bell from a table.** `g(a) = 1 / (1 + (k1 a)^k2)` per shape row, with
 //!   `a = |ρ + k3|` (the bell is `g(|ρ + k3|) + k4 ρ`; `g` is smooth for `a ≥ 0`, the
 //!   kink of `|·|` is handled exactly by the sign), is a piecewise cubic Hermite
 //!   interpolant on [`NODES`] uniform intervals over `a ∈ [0, A_MAX]`, with the value
 //!   and derivative of the analytic form at the nodes ([`BellTable`], built once per
-//!   process). Measured against the exact form (test `table_matches_exact_bell`):
-//!   `|Δg| ≤ 3.2e-9` and `|Δg'| ≤ 5.7e-6` (`max |g'|` = 6.6: 8.5e-7 relative), i.e.
-//!   `|Δw| ≤ 3.2e-9 · wc`, ≈ 1e-8 m/s, seven orders below the noise floor `K2` = 2 W
-//!   (0.08 m/s). The predicted Ėa agrees with the exact one-particle path to 7.6e-8 of
-//!   `m g wc + 1 W` (test `batch_matches_exact_observation_and_paths_agree`).
+//!   process, coefficients stored in `f32`). Measured against the exact form (test
+//!   `table_matches_exact_bell`): `|Δg| ≤ 4.4e-7`, `|Δg'| ≤ 7.7e-6` (`max |g'|` = 6.6),
+//!   the coefficients' rounding to `f32` (the interpolant itself is within 3.2e-9).
 //!   The derivative is the interpolant's own (`dg/da` of the cubic).
 //! - **The ring's `sin(πρ)`, `cos(πρ)`** by Taylor polynomials about `ρ = 1.5` (the
-//!   ring lives on `1 < ρ < 2`; error < 1e-15), computed for every particle and
+//!   ring lives on `1 < ρ < 2`; truncation < 1e-8), computed for every particle and
 //!   selected, like every other piece: the loop has no data-dependent branch.
 //! - **`∛ζ = ∛h · zi^(−1/3)`**: `∛h` once per update, `zi^(−1/3)` by a
 //!   division-free Newton iteration ([`inv_cbrt`]).
-//! - **Vectorised**: the loop body is branch-free straight-line IEEE arithmetic, so the
-//!   compiler vectorises it; on x86-64 with AVX2 (detected at run time) the same body is
-//!   compiled for 4 lanes. IEEE operations are exactly rounded and no fused
+//! - **Vectorised**: the loop bodies are branch-free straight-line IEEE arithmetic, so
+//!   the compiler vectorises them; on x86-64 with AVX2 (detected at run time) the same
+//!   bodies are compiled for 8 lanes. IEEE operations are exactly rounded and no fused
 //!   multiply-add is used (Rust never contracts), so every path gives bit-identical
 //!   results: determinism does not depend on the CPU.
 //!
 //! Domain (what the filter guarantees): `h > 0`, finite inputs, `zi ≥ 1 m` (the filter
 //! floors it at 50 m); `w*` clamped to `[0, 100]` and `ζ` to 4, as in `updraft_models`.
 
-use std::f64::consts::PI;
+use std::f32::consts::PI;
 use std::sync::OnceLock;
 
 use updraft_models::G_MPS2;
@@ -46,15 +53,15 @@ pub const NODES: usize = 1024;
 /// largest `k3` (0.7157) gives `a < 1.92`; beyond, the bell is switched off.
 pub const A_MAX: f64 = 2.0;
 const STEP: f64 = A_MAX / NODES as f64;
-const INV_STEP: f64 = NODES as f64 / A_MAX;
+const INV_STEP: f32 = (NODES as f64 / A_MAX) as f32;
 /// Rows padded to 8 so that the flat index is masked, not bounds-checked.
 const ROWS: usize = 8;
 const LEN: usize = ROWS * NODES;
 
 /// Cubic coefficients of `g` per interval and row (`g = c0 + t (c1 + t (c2 + t c3))`,
-/// `t ∈ [0, 1)` the position in the interval).
+/// `t ∈ [0, 1)` the position in the interval), computed in `f64`, stored in `f32`.
 pub struct BellTable {
-    coef: Box<[[f64; 4]; LEN]>,
+    coef: Box<[[f32; 4]; LEN]>,
 }
 
 impl std::fmt::Debug for BellTable {
@@ -78,7 +85,7 @@ pub fn exact_bell_g(row: usize, a: f64) -> (f64, f64) {
 
 impl BellTable {
     fn build() -> Self {
-        let mut coef: Box<[[f64; 4]; LEN]> = vec![[0.0; 4]; LEN]
+        let mut coef: Box<[[f32; 4]; LEN]> = vec![[0.0; 4]; LEN]
             .into_boxed_slice()
             .try_into()
             .expect("LEN entries");
@@ -88,10 +95,10 @@ impl BellTable {
                 let (g1, d1) = exact_bell_g(row, (j + 1) as f64 * STEP);
                 let (d0, d1) = (d0 * STEP, d1 * STEP);
                 coef[row * NODES + j] = [
-                    g0,
-                    d0,
-                    3.0 * (g1 - g0) - 2.0 * d0 - d1,
-                    2.0 * (g0 - g1) + d0 + d1,
+                    g0 as f32,
+                    d0 as f32,
+                    (3.0 * (g1 - g0) - 2.0 * d0 - d1) as f32,
+                    (2.0 * (g0 - g1) + d0 + d1) as f32,
                 ];
             }
         }
@@ -99,37 +106,52 @@ impl BellTable {
         BellTable { coef }
     }
 
-    /// The process-wide table (built at the first call, ≈ 0.5 ms, 256 KiB).
+    /// The process-wide table (built at the first call, ≈ 0.5 ms, 128 KiB).
     pub fn get() -> &'static BellTable {
         static TABLE: OnceLock<BellTable> = OnceLock::new();
         TABLE.get_or_init(BellTable::build)
     }
 
-    /// `g(a)` and `g'(a)` of row `row` (< 7) from the table; `a ≥ A_MAX` (or NaN) is
-    /// clamped to the last interval (the caller discards it).
+    /// `g(a)` and `g'(a)` of row `row` (< 7) from the table, as the kernel computes
+    /// them; `a ≥ A_MAX` (or NaN) is clamped to the last interval (the caller
+    /// discards it).
     #[inline(always)]
     pub fn eval(&self, row: usize, a: f64) -> (f64, f64) {
-        let f = (a * INV_STEP).max(0.0).min(NODES as f64 - 0.5);
-        let i = f as i32;
-        let t = f - i as f64;
-        let c = &self.coef[(row * NODES + i as usize) & (LEN - 1)];
-        let g = c[0] + t * (c[1] + t * (c[2] + t * c[3]));
-        let d = (c[1] + t * (2.0 * c[2] + t * (3.0 * c[3]))) * INV_STEP;
-        (g, d)
+        let (i, t) = table_position(a as f32);
+        let (g, d) = cubic(&self.coef[(row * NODES + i as usize) & (LEN - 1)], t);
+        (f64::from(g), f64::from(d))
     }
 }
 
-/// `x^(−1/3)` for `x ∈ [1, 1e5]` (the clamped `zi`), to ≈ 1 ulp: a guess from the
-/// high word of the bits (≈ 4 % off), then five Newton steps `y ← y (4 − x y³) / 3`
-/// (no division; the relative error goes `e → −2 e²`: 4e-2 → 3e-3 → 2e-5 → 1e-9 → …).
+/// Interval index and position in it of `a` (clamped to the table).
 #[inline(always)]
-pub fn inv_cbrt(x: f64) -> f64 {
-    let hi = (x.to_bits() >> 32) as u32;
-    // 4/3 · 0x3FF00000 (the exponent bias of the high word), tuned down.
-    let guess = 0x553E_F0FF_u32.wrapping_sub(hi / 3);
-    let mut y = f64::from_bits((guess as u64) << 32);
+fn table_position(a: f32) -> (u32, f32) {
+    // `max` maps a NaN to 0, so `f` is finite and in [0, NODES − 0.5].
+    let f = (a * INV_STEP).max(0.0).min(NODES as f32 - 0.5);
+    // SAFETY: `f` is finite and within i32's range (above). The unchecked conversion
+    // vectorises (`as` saturates and maps NaN, which needs scalar checks per lane).
+    let i: i32 = unsafe { f.to_int_unchecked() };
+    (i as u32, f - i as f32)
+}
+
+/// The cubic and its derivative in `a` at position `t` of an interval.
+#[inline(always)]
+fn cubic(c: &[f32; 4], t: f32) -> (f32, f32) {
+    let g = c[0] + t * (c[1] + t * (c[2] + t * c[3]));
+    let d = (c[1] + t * (2.0 * c[2] + t * (3.0 * c[3]))) * INV_STEP;
+    (g, d)
+}
+
+/// `x^(−1/3)` for `x ∈ [1, 1e5]` (the clamped `zi`), to ≈ 1 ulp of `f32`: a guess
+/// from the bits (≈ 4 % off), then three Newton steps `y ← y (4 − x y³) / 3` (no
+/// division; the relative error goes `e → −2 e²`: 4e-2 → 3e-3 → 2e-5 → 1e-9).
+#[inline(always)]
+pub fn inv_cbrt(x: f32) -> f32 {
+    // 4/3 · 0x3F800000 (the exponent bias), tuned down (Moroz et al.'s constant).
+    let guess = 0x54A2_1D2A_u32.wrapping_sub(x.to_bits() / 3);
+    let mut y = f32::from_bits(guess);
     let x3 = x * (1.0 / 3.0);
-    for _ in 0..5 {
+    for _ in 0..3 {
         let y3 = y * y * y;
         y *= 4.0 / 3.0 - x3 * y3;
     }
@@ -138,16 +160,16 @@ pub fn inv_cbrt(x: f64) -> f64 {
 
 /// `sin(πρ)` and `cos(πρ)` for `ρ ∈ [1, 2]` (ρ is clamped to it), by Taylor series of
 /// `cos(πd)` and `sin(πd)`, `d = ρ − 1.5 ∈ [−½, ½]`: `sin(πρ) = −cos(πd)`,
-/// `cos(πρ) = sin(πd)`. Truncation < 4e-15 (terms to x¹⁸ and x¹⁹, |x| ≤ π/2).
+/// `cos(πρ) = sin(πd)`. Truncation < 1e-8 (terms to x¹² and x¹³, |x| ≤ π/2).
 #[inline(always)]
 // max/min (not clamp): a NaN maps to the lower bound, never panics.
 #[allow(clippy::manual_clamp)]
-fn ring_sin_cos(rho: f64) -> (f64, f64) {
+fn ring_sin_cos(rho: f32) -> (f32, f32) {
     let d = (rho - 1.5).max(-0.5).min(0.5);
     let x = PI * d;
     let x2 = x * x;
-    // cos: Σ (−1)^k x^2k / (2k)!, k = 0..9; sin: x Σ (−1)^k x^2k / (2k+1)!, k = 0..9.
-    const C: [f64; 10] = [
+    // cos: Σ (−1)^k x^2k / (2k)!, k = 0..6; sin: x Σ (−1)^k x^2k / (2k+1)!, k = 0..6.
+    const C: [f32; 7] = [
         1.0,
         -1.0 / 2.0,
         1.0 / 24.0,
@@ -155,11 +177,8 @@ fn ring_sin_cos(rho: f64) -> (f64, f64) {
         1.0 / 40_320.0,
         -1.0 / 3_628_800.0,
         1.0 / 479_001_600.0,
-        -1.0 / 87_178_291_200.0,
-        1.0 / 20_922_789_888_000.0,
-        -1.0 / 6_402_373_705_728_000.0,
     ];
-    const S: [f64; 10] = [
+    const S: [f32; 7] = [
         1.0,
         -1.0 / 6.0,
         1.0 / 120.0,
@@ -167,37 +186,57 @@ fn ring_sin_cos(rho: f64) -> (f64, f64) {
         1.0 / 362_880.0,
         -1.0 / 39_916_800.0,
         1.0 / 6_227_020_800.0,
-        -1.0 / 1_307_674_368_000.0,
-        1.0 / 355_687_428_096_000.0,
-        -1.0 / 121_645_100_408_832_000.0,
     ];
-    let mut c = C[9];
-    let mut s = S[9];
-    for k in (0..9).rev() {
+    let mut c = C[6];
+    let mut s = S[6];
+    for k in (0..6).rev() {
         c = C[k] + x2 * c;
         s = S[k] + x2 * s;
     }
     (-c, x * s)
 }
 
-/// Per-update constants of the kernel.
+/// Per-update constants of the kernel (the aircraft's, in `f32` where the kernel
+/// uses them).
 #[derive(Debug, Clone, Copy)]
 struct Consts {
-    a: Aircraft,
-    cbrt_h: f64,
-    inv3h: f64,
+    x_m: f64,
+    y_m: f64,
+    h: f32,
+    vx: f32,
+    vy: f32,
+    hdot: f32,
+    mass: f32,
+    cbrt_h: f32,
+    inv3h: f32,
 }
+
+const ZI_MAX: f32 = ZI_MAX_M as f32;
+const ZETA_MAX32: f32 = ZETA_MAX as f32;
+const WSTAR_MAX: f32 = WSTAR_MAX_MPS as f32;
+const MIN_R2: f32 = MIN_OUTER_RADIUS_M as f32;
+const BELL_ZERO: f32 = BELL_ZERO_RHO as f32;
+const G: f32 = G_MPS2 as f32;
 
 /// `k3`, `k4` and the index of the shape row of `s` (branch-free selects: a table
 /// lookup would stop the vectorisation).
 #[inline(always)]
-fn row_consts(s: f64) -> (f64, f64, u32) {
-    let [_, _, mut k3, mut k4] = REFERENCE_SHAPE[0];
+fn row_consts(s: f32) -> (f32, f32, u32) {
+    let mut k3 = REFERENCE_SHAPE[0][2] as f32;
+    let mut k4 = REFERENCE_SHAPE[0][3] as f32;
     let mut row = 0u32;
     for (j, &b) in ROW_BOUNDS.iter().enumerate() {
-        let up = s >= b;
-        k3 = if up { REFERENCE_SHAPE[j + 1][2] } else { k3 };
-        k4 = if up { REFERENCE_SHAPE[j + 1][3] } else { k4 };
+        let up = s >= b as f32;
+        k3 = if up {
+            REFERENCE_SHAPE[j + 1][2] as f32
+        } else {
+            k3
+        };
+        k4 = if up {
+            REFERENCE_SHAPE[j + 1][3] as f32
+        } else {
+            k4
+        };
         row += up as u32;
     }
     (k3, k4, row)
@@ -209,31 +248,31 @@ fn row_consts(s: f64) -> (f64, f64, u32) {
 struct Height {
     valid: bool,
     below_zi: bool,
-    inv_zi: f64,
-    wbar: f64,
-    dwbar_dh: f64,
-    r2: f64,
-    dr2_dh: f64,
-    s: f64,
-    wc: f64,
-    dwc_dh: f64,
+    inv_zi: f32,
+    wbar: f32,
+    dwbar_dh: f32,
+    r2: f32,
+    dr2_dh: f32,
+    s: f32,
+    wc: f32,
+    dwc_dh: f32,
     ring_zeta: bool,
-    swd: f64,
+    swd: f32,
 }
 
 #[inline(always)]
 // max/min (not clamp) on purpose: it maps a NaN to the lower bound, as updraft_models.
 #[allow(clippy::manual_clamp)]
-fn height(c: &Consts, zi_m: f64, wstar_mps: f64, cz_in: Option<f64>) -> (Height, f64) {
-    let h = c.a.h_m;
+fn height(c: &Consts, zi_m: f32, wstar_mps: f32, cz_in: Option<f32>) -> (Height, f32) {
+    let h = c.h;
     let valid = zi_m > 0.0;
-    let zi = zi_m.max(1.0).min(ZI_MAX_M);
+    let zi = zi_m.max(1.0).min(ZI_MAX);
     let inv_zi = 1.0 / zi;
     let zeta_raw = h * inv_zi;
     let below_zi = h < zi;
-    let zeta_in = zeta_raw < ZETA_MAX;
-    let zeta = zeta_raw.min(ZETA_MAX);
-    let wstar = wstar_mps.max(0.0).min(WSTAR_MAX_MPS);
+    let zeta_in = zeta_raw < ZETA_MAX32;
+    let zeta = zeta_raw.min(ZETA_MAX32);
+    let wstar = wstar_mps.max(0.0).min(WSTAR_MAX);
     // ∛ζ = ∛h · zi^(−1/3); ∛4 where ζ is clamped.
     let cz = match cz_in {
         Some(cz) => cz,
@@ -241,7 +280,7 @@ fn height(c: &Consts, zi_m: f64, wstar_mps: f64, cz_in: Option<f64>) -> (Height,
             if zeta_in {
                 c.cbrt_h * inv_cbrt(zi)
             } else {
-                1.587_401_051_968_199_4
+                1.587_401
             }
         }
     };
@@ -261,8 +300,8 @@ fn height(c: &Consts, zi_m: f64, wstar_mps: f64, cz_in: Option<f64>) -> (Height,
     } else {
         0.0
     };
-    let floored = rbar <= MIN_OUTER_RADIUS_M;
-    let r2 = rbar.max(MIN_OUTER_RADIUS_M);
+    let floored = rbar <= MIN_R2;
+    let r2 = rbar.max(MIN_R2);
     let dr2_dh = if floored { 0.0 } else { drbar_dh };
     let small = r2 < 600.0;
     let s = if small { 0.0011 * r2 + 0.14 } else { 0.8 };
@@ -291,43 +330,41 @@ fn height(c: &Consts, zi_m: f64, wstar_mps: f64, cz_in: Option<f64>) -> (Height,
     )
 }
 
-/// Pass 1 of a particle: `r2`, `r`, `∛ζ` and the table position of its bell.
+/// Pass 1 of a particle (offsets `dx`, `dy` from the thermal to the aircraft): `r2`,
+/// `r`, `∛ζ` and the table position of its bell.
 #[inline(always)]
-fn pass1(c: &Consts, xt: f64, yt: f64, zi_m: f64, wstar_mps: f64) -> (f64, f64, f64, u32, f64) {
+fn pass1(
+    c: &Consts,
+    dx: f32,
+    dy: f32,
+    zi_m: f32,
+    wstar_mps: f32,
+) -> (f32, f32, f32, u32, f32, bool) {
     let (hg, cz) = height(c, zi_m, wstar_mps, None);
-    let dx = c.a.x_m - xt;
-    let dy = c.a.y_m - yt;
     let r = (dx * dx + dy * dy).sqrt();
     let rho = r / hg.r2;
     let (k3, _, row) = row_consts(hg.s);
-    let a = (rho + k3).abs();
-    // `max` maps a NaN to 0, so `f` is finite and in [0, NODES − 0.5].
-    let f = (a * INV_STEP).max(0.0).min(NODES as f64 - 0.5);
-    // SAFETY: `f` is finite and within i32's range (above). The unchecked conversion
-    // vectorises (`as` saturates and maps NaN, which needs scalar checks per lane).
-    let i: i32 = unsafe { f.to_int_unchecked() };
-    let frac = f - i as f64;
-    (hg.r2, r, cz, row * NODES as u32 + i as u32, frac)
+    let (i, frac) = table_position((rho + k3).abs());
+    (hg.r2, r, cz, row * NODES as u32 + i, frac, hg.ring_zeta)
 }
 
 /// Pass 3 of a particle: `h` and `wc` from the pass-1 results and the bell `g`, `g'`.
+/// `RING = false` skips the ring's polynomials where no particle of the set has one
+/// (`0.5 < ζ ≤ 0.9` nowhere): the same result, since its terms are then zero.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn pass3(
+fn pass3<const RING: bool>(
     c: &Consts,
-    xt: f64,
-    yt: f64,
-    zi_m: f64,
-    wstar_mps: f64,
-    r: f64,
-    cz: f64,
-    g: f64,
-    dg: f64,
-) -> (f64, f64) {
-    let a = &c.a;
+    dx: f32,
+    dy: f32,
+    zi_m: f32,
+    wstar_mps: f32,
+    r: f32,
+    cz: f32,
+    g: f32,
+    dg: f32,
+) -> (f32, f32) {
     let (hg, _) = height(c, zi_m, wstar_mps, Some(cz));
-    let dx = a.x_m - xt;
-    let dy = a.y_m - yt;
     let inv_r2 = 1.0 / hg.r2;
     let rho = r * inv_r2;
     let drho_dh = -rho * inv_r2 * hg.dr2_dh;
@@ -337,14 +374,14 @@ fn pass3(
     let (k3, k4, _) = row_consts(hg.s);
     let tt = rho + k3;
     let b = g + k4 * rho;
-    let on = hg.below_zi && rho < BELL_ZERO_RHO && b > 0.0;
+    let on = hg.below_zi && rho < BELL_ZERO && b > 0.0;
     let ws = if on { b } else { 0.0 };
     let dg_signed = if tt < 0.0 { -dg } else { dg };
     let dws_drho = if on { dg_signed + k4 } else { 0.0 };
 
     // Ring: swd (π/6) sin(πρ) on 1 < ρ < 2 (where it is < 0; r > r1 since s < 1).
-    let (sn, cs) = ring_sin_cos(rho);
-    let ring = hg.ring_zeta && rho > 1.0 && rho < 2.0 && sn < 0.0;
+    let (sn, cs) = if RING { ring_sin_cos(rho) } else { (0.0, 0.0) };
+    let ring = RING && hg.ring_zeta && rho > 1.0 && rho < 2.0 && sn < 0.0;
     let wd = if ring {
         hg.swd * ((PI / 6.0) * sn)
     } else {
@@ -369,26 +406,34 @@ fn pass3(
         + wd * hg.dwbar_dh;
     // ∂w/∂x = ∂w/∂r · dx/r (0 at the centre, by symmetry).
     let radial = if r > 0.0 { dwdr / r } else { 0.0 };
-    let along = radial * (dx * a.vx_mps + dy * a.vy_mps) + dwdh * a.hdot_mps;
-    let hpred = a.mass_kg * (G_MPS2 * w - (a.hdot_mps - w) * along);
+    let along = radial * (dx * c.vx + dy * c.vy) + dwdh * c.hdot;
+    let hpred = c.mass * (G * w - (c.hdot - w) * along);
     if hg.valid { (hpred, wc) } else { (0.0, 0.0) }
 }
 
 /// Work columns of [`reference_batch`], allocated once (length ≥ N).
 #[derive(Debug, Clone)]
 pub struct Scratch {
-    r: Vec<f64>,
-    cz: Vec<f64>,
+    dx: Vec<f32>,
+    dy: Vec<f32>,
+    zi: Vec<f32>,
+    ws: Vec<f32>,
+    r: Vec<f32>,
+    cz: Vec<f32>,
     pos: Vec<u32>,
-    frac: Vec<f64>,
-    g: Vec<f64>,
-    dg: Vec<f64>,
+    frac: Vec<f32>,
+    g: Vec<f32>,
+    dg: Vec<f32>,
 }
 
 impl Scratch {
     /// Columns for `n` particles.
     pub fn new(n: usize) -> Self {
         Scratch {
+            dx: vec![0.0; n],
+            dy: vec![0.0; n],
+            zi: vec![0.0; n],
+            ws: vec![0.0; n],
             r: vec![0.0; n],
             cz: vec![0.0; n],
             pos: vec![0; n],
@@ -411,58 +456,59 @@ pub struct Outputs<'a> {
 }
 
 /// The three passes: the vectorisable height and distance terms, the table lookups
-/// (a gather, scalar), the vectorisable rest.
+/// (gathers), the vectorisable rest.
 #[inline(always)]
 fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc: &mut Scratch) {
     let n = out.hpred.len();
     let [x, y, zi, ws] = cols.map(|v| &v[..n]);
     let (hp, r2, wc) = (&mut out.hpred[..n], &mut out.r2[..n], &mut out.wc[..n]);
+    let (dx, dy, zf, wf) = (
+        &mut sc.dx[..n],
+        &mut sc.dy[..n],
+        &mut sc.zi[..n],
+        &mut sc.ws[..n],
+    );
     let (r, cz, pos, frac) = (
         &mut sc.r[..n],
         &mut sc.cz[..n],
         &mut sc.pos[..n],
         &mut sc.frac[..n],
     );
+    let mut ring_count = 0u32;
     for i in 0..n {
-        let (a, b, c_, d, e) = pass1(c, x[i], y[i], zi[i], ws[i]);
-        r2[i] = a;
+        // The offsets in f64 (positions are ~1e3 m), then single precision.
+        let (ddx, ddy) = ((c.x_m - x[i]) as f32, (c.y_m - y[i]) as f32);
+        let (z, w) = (zi[i] as f32, ws[i] as f32);
+        let (a, b, c_, d, e, ring) = pass1(c, ddx, ddy, z, w);
+        ring_count += u32::from(ring);
+        dx[i] = ddx;
+        dy[i] = ddy;
+        zf[i] = z;
+        wf[i] = w;
+        r2[i] = f64::from(a);
         r[i] = b;
         cz[i] = c_;
         pos[i] = d;
         frac[i] = e;
     }
     let (g, dg) = (&mut sc.g[..n], &mut sc.dg[..n]);
-    // Four particles at a time: four row loads, transposed into coefficient vectors,
-    // so the polynomials run 4-wide (per particle the same operations in the same
-    // order as one at a time).
-    let n4 = n - n % 4;
-    {
-        let (g4, _) = g[..n4].as_chunks_mut::<4>();
-        let (dg4, _) = dg[..n4].as_chunks_mut::<4>();
-        let (p4, _) = pos[..n4].as_chunks::<4>();
-        let (f4, _) = frac[..n4].as_chunks::<4>();
-        for q in 0..n4 / 4 {
-            let rows: [[f64; 4]; 4] =
-                std::array::from_fn(|l| t.coef[p4[q][l] as usize & (LEN - 1)]);
-            let c: [[f64; 4]; 4] = std::array::from_fn(|k| std::array::from_fn(|l| rows[l][k]));
-            let tt = f4[q];
-            for l in 0..4 {
-                g4[q][l] = c[0][l] + tt[l] * (c[1][l] + tt[l] * (c[2][l] + tt[l] * c[3][l]));
-                dg4[q][l] =
-                    (c[1][l] + tt[l] * (2.0 * c[2][l] + tt[l] * (3.0 * c[3][l]))) * INV_STEP;
-            }
-        }
-    }
-    for i in n4..n {
-        let co = &t.coef[pos[i] as usize & (LEN - 1)];
-        let tt = frac[i];
-        g[i] = co[0] + tt * (co[1] + tt * (co[2] + tt * co[3]));
-        dg[i] = (co[1] + tt * (2.0 * co[2] + tt * (3.0 * co[3]))) * INV_STEP;
-    }
     for i in 0..n {
-        let (h, w) = pass3(c, x[i], y[i], zi[i], ws[i], r[i], cz[i], g[i], dg[i]);
-        hp[i] = h;
-        wc[i] = w;
+        let (a, b) = cubic(&t.coef[pos[i] as usize & (LEN - 1)], frac[i]);
+        g[i] = a;
+        dg[i] = b;
+    }
+    if ring_count > 0 {
+        for i in 0..n {
+            let (h, w) = pass3::<true>(c, dx[i], dy[i], zf[i], wf[i], r[i], cz[i], g[i], dg[i]);
+            hp[i] = f64::from(h);
+            wc[i] = f64::from(w);
+        }
+    } else {
+        for i in 0..n {
+            let (h, w) = pass3::<false>(c, dx[i], dy[i], zf[i], wf[i], r[i], cz[i], g[i], dg[i]);
+            hp[i] = f64::from(h);
+            wc[i] = f64::from(w);
+        }
     }
 }
 
@@ -480,9 +526,15 @@ fn body_avx2(
 
 fn consts(a: &Aircraft) -> Consts {
     Consts {
-        a: *a,
-        cbrt_h: a.h_m.cbrt(),
-        inv3h: 1.0 / (3.0 * a.h_m),
+        x_m: a.x_m,
+        y_m: a.y_m,
+        h: a.h_m as f32,
+        vx: a.vx_mps as f32,
+        vy: a.vy_mps as f32,
+        hdot: a.hdot_mps as f32,
+        mass: a.mass_kg as f32,
+        cbrt_h: a.h_m.cbrt() as f32,
+        inv3h: (1.0 / (3.0 * a.h_m)) as f32,
     }
 }
 
@@ -536,8 +588,10 @@ mod tests {
             }
         }
         eprintln!("table: |Δg| ≤ {eg:e}, |Δg'| ≤ {ed:e} (max |g'| {dmax})");
-        assert!(eg < 4e-9, "value {eg:e}");
-        assert!(ed < 6e-6 && ed / dmax < 1e-6, "derivative {ed:e}");
+        // The f32 coefficients' rounding (the Hermite interpolant itself is within
+        // 3.2e-9 in f64).
+        assert!(eg < 6e-7, "value {eg:e}");
+        assert!(ed < 1.2e-5 && ed / dmax < 2e-6, "derivative {ed:e}");
     }
 
     #[test]
@@ -546,17 +600,20 @@ mod tests {
         for i in 0..=100_000 {
             let x = 1.0 * (1e5f64).powf(i as f64 / 100_000.0);
             let want = 1.0 / x.cbrt();
-            e = e.max(((inv_cbrt(x) - want) / want).abs());
+            let got = f64::from(inv_cbrt(x as f32));
+            e = e.max(((got - want) / want).abs());
         }
-        assert!(e < 1e-15, "inv_cbrt {e:e}");
+        assert!(e < 3e-7, "inv_cbrt {e:e}");
         let (mut es, mut ec) = (0.0f64, 0.0f64);
         for i in 0..=10_000 {
             let rho = 1.0 + i as f64 / 10_000.0;
-            let (s, c) = ring_sin_cos(rho);
-            es = es.max((s - (PI * rho).sin()).abs());
-            ec = ec.max((c - (PI * rho).cos()).abs());
+            let (s, c) = ring_sin_cos(rho as f32);
+            let p = std::f64::consts::PI;
+            es = es.max((f64::from(s) - (p * rho).sin()).abs());
+            ec = ec.max((f64::from(c) - (p * rho).cos()).abs());
         }
-        assert!(es < 4e-15 && ec < 4e-15, "ring {es:e} {ec:e}");
+        eprintln!("inv_cbrt {e:e}, ring {es:e} {ec:e}");
+        assert!(es < 6e-7 && ec < 6e-7, "ring {es:e} {ec:e}");
     }
 
     /// The batch against the exact one-particle path (`particle_observation`, itself
@@ -573,11 +630,16 @@ mod tests {
         let t = BellTable::get();
         let (mut eh, mut er2, mut ewc) = (0.0f64, 0.0f64, 0.0f64);
         let mut ring_cases = 0;
-        for case in 0..40 {
+        // Cases 40.. have no particle with a ring (ζ ≤ 0.46): the ring-free kernel.
+        for case in 0..50 {
             let a = Aircraft {
                 x_m: 10.0,
                 y_m: -20.0,
-                h_m: [300.0, 900.0, 1100.0, 60.0, 2500.0][case % 5],
+                h_m: if case < 40 {
+                    [300.0, 900.0, 1100.0, 60.0, 2500.0][case % 5]
+                } else {
+                    300.0
+                },
                 vx_mps: 11.0,
                 vy_mps: -3.0,
                 hdot_mps: [1.5, -0.8, 0.0, 3.0][case % 4],
@@ -588,7 +650,11 @@ mod tests {
                 let scale = [30.0, 150.0, 600.0][i % 3];
                 cols[0][i] = a.x_m + scale * (2.0 * rng.random::<f64>() - 1.0);
                 cols[1][i] = a.y_m + scale * (2.0 * rng.random::<f64>() - 1.0);
-                cols[2][i] = 50.0 + 2950.0 * rng.random::<f64>();
+                cols[2][i] = if case < 40 {
+                    50.0 + 2950.0 * rng.random::<f64>()
+                } else {
+                    650.0 + 2350.0 * rng.random::<f64>()
+                };
                 cols[3][i] = 0.05 + 5.0 * rng.random::<f64>();
             }
             cols[0][0] = a.x_m; // the centre itself
@@ -643,14 +709,17 @@ mod tests {
                 let scale = a.mass_kg * G_MPS2 * wc.abs() + 1.0;
                 eh = eh.max((out[0][i] - h).abs() / scale);
                 er2 = er2.max(((out[1][i] - r2) / r2).abs());
-                ewc = ewc.max((out[2][i] - wc).abs() / (wc.abs() + 1e-3));
+                // Absolute below 0.1 m/s: near ζ = 1/1.1 the factor 1 − 1.1 ζ cancels.
+                ewc = ewc.max((out[2][i] - wc).abs() / wc.abs().max(0.1));
             }
         }
         eprintln!(
             "batch vs exact: h {eh:e} (of m g wc + 1 W), r2 {er2:e}, wc {ewc:e}; ring cases {ring_cases}"
         );
         assert!(ring_cases > 1000, "ring not exercised: {ring_cases}");
-        assert!(eh < 1e-6, "h {eh:e}");
-        assert!(er2 < 1e-13 && ewc < 1e-11, "r2 {er2:e} wc {ewc:e}");
+        // Single precision inside (see the module docs): 5e-5 of m g wc + 1 W is
+        // ≈ 4e-3 W in a 3 m/s core, three orders below the noise floor K2 = 2 W.
+        assert!(eh < 5e-5, "h {eh:e}");
+        assert!(er2 < 2e-6 && ewc < 5e-5, "r2 {er2:e} wc {ewc:e}");
     }
 }
