@@ -411,7 +411,7 @@ fn pass3<const RING: bool>(
     if hg.valid { (hpred, wc) } else { (0.0, 0.0) }
 }
 
-/// Work columns of [`reference_batch`], allocated once (length ≥ N).
+/// Work columns of [`reference_batch`], allocated once (one block's worth).
 #[derive(Debug, Clone)]
 pub struct Scratch {
     dx: Vec<f32>,
@@ -427,8 +427,9 @@ pub struct Scratch {
 }
 
 impl Scratch {
-    /// Columns for `n` particles.
+    /// Columns for `n` particles (at most a [`BLOCK`]: the kernel works block by block).
     pub fn new(n: usize) -> Self {
+        let n = n.min(BLOCK);
         Scratch {
             dx: vec![0.0; n],
             dy: vec![0.0; n],
@@ -455,13 +456,42 @@ pub struct Outputs<'a> {
     pub wc: &'a mut [f64],
 }
 
-/// The three passes: the vectorisable height and distance terms, the table lookups
-/// (gathers), the vectorisable rest.
+/// Particles per block of the kernel: a block's scratch columns (10 × 4 B) with its
+/// inputs and outputs (7 × 8 B) take ≈ 23 KiB, so the three passes over a block run in
+/// the L1 cache whatever N is.
+pub const BLOCK: usize = 256;
+
+/// The three passes over each block: the vectorisable height and distance terms, the
+/// table lookups (gathers), the vectorisable rest.
 #[inline(always)]
 fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc: &mut Scratch) {
     let n = out.hpred.len();
+    let mut start = 0;
+    while start < n {
+        let end = (start + BLOCK).min(n);
+        let r = start..end;
+        block(
+            t,
+            c,
+            cols.map(|v| &v[r.clone()]),
+            [
+                &mut out.hpred[r.clone()],
+                &mut out.r2[r.clone()],
+                &mut out.wc[r.clone()],
+            ],
+            sc,
+        );
+        start = end;
+    }
+}
+
+/// [`body`] on one block (`len ≤ BLOCK`).
+#[inline(always)]
+fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc: &mut Scratch) {
+    let [hp, r2, wc] = out;
+    let n = hp.len();
     let [x, y, zi, ws] = cols.map(|v| &v[..n]);
-    let (hp, r2, wc) = (&mut out.hpred[..n], &mut out.r2[..n], &mut out.wc[..n]);
+    let (r2, wc) = (&mut r2[..n], &mut wc[..n]);
     let (dx, dy, zf, wf) = (
         &mut sc.dx[..n],
         &mut sc.dy[..n],
@@ -497,6 +527,7 @@ fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc:
         g[i] = a;
         dg[i] = b;
     }
+    // The ring's polynomials only for a block where some particle has a ring.
     if ring_count > 0 {
         for i in 0..n {
             let (h, w) = pass3::<true>(c, dx[i], dy[i], zf[i], wf[i], r[i], cz[i], g[i], dg[i]);
@@ -538,8 +569,8 @@ fn consts(a: &Aircraft) -> Consts {
     }
 }
 
-/// `(h, r2, wc)` of every particle (columns `x`, `y`, `zi`, `w*`, and `sc`, at least as
-/// long as the outputs) for the aircraft `a` (`h_m > 0`).
+/// `(h, r2, wc)` of every particle (columns `x`, `y`, `zi`, `w*` at least as long as
+/// the outputs; `sc` from `Scratch::new(N)`) for the aircraft `a` (`h_m > 0`).
 pub fn reference_batch(
     t: &BellTable,
     a: &Aircraft,
