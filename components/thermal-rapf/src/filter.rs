@@ -675,8 +675,10 @@ impl ThermalFilter {
         let u0: f64 = self.rng.random();
         resample::low_variance(&self.w, u0, &mut self.idx);
         {
-            let [px, py, pu, pv, pz, pw] = self.p.cols();
-            let [qx, qy, qu, qv, qz, qw] = self.q.cols_mut();
+            // Every column cut to n, so the index checks below are provably in range
+            // and compile away.
+            let [px, py, pu, pv, pz, pw] = self.p.cols().map(|c| &c[..n]);
+            let [qx, qy, qu, qv, qz, qw] = self.q.cols_mut().map(|c| &mut c[..n]);
             for (m, &j) in self.idx[..n].iter().enumerate() {
                 // `low_variance` returns indices < n.
                 let j = (j as usize).min(n - 1);
