@@ -529,17 +529,23 @@ fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc:
     }
     // The ring's polynomials only for a block where some particle has a ring.
     if ring_count > 0 {
-        for i in 0..n {
-            let (h, w) = pass3::<true>(c, dx[i], dy[i], zf[i], wf[i], r[i], cz[i], g[i], dg[i]);
-            hp[i] = f64::from(h);
-            wc[i] = f64::from(w);
-        }
+        pass3_block::<true>(c, sc, &mut hp[..n], &mut wc[..n]);
     } else {
-        for i in 0..n {
-            let (h, w) = pass3::<false>(c, dx[i], dy[i], zf[i], wf[i], r[i], cz[i], g[i], dg[i]);
-            hp[i] = f64::from(h);
-            wc[i] = f64::from(w);
-        }
+        pass3_block::<false>(c, sc, &mut hp[..n], &mut wc[..n]);
+    }
+}
+
+/// Pass 3 over a block whose passes 1 and 2 filled `sc`.
+#[inline(always)]
+fn pass3_block<const RING: bool>(c: &Consts, sc: &Scratch, hp: &mut [f64], wc: &mut [f64]) {
+    let n = hp.len();
+    let (dx, dy, zf, wf) = (&sc.dx[..n], &sc.dy[..n], &sc.zi[..n], &sc.ws[..n]);
+    let (r, cz, g, dg) = (&sc.r[..n], &sc.cz[..n], &sc.g[..n], &sc.dg[..n]);
+    let wc = &mut wc[..n];
+    for i in 0..n {
+        let (h, w) = pass3::<RING>(c, dx[i], dy[i], zf[i], wf[i], r[i], cz[i], g[i], dg[i]);
+        hp[i] = f64::from(h);
+        wc[i] = f64::from(w);
     }
 }
 
