@@ -16,6 +16,8 @@
 //! - [`resample`]: normalisation of the weights and low-variance resampling;
 //! - [`regularize`]: weighted covariance, its Cholesky factor (with fallback) and the
 //!   kernel bandwidth `h = G · hopt`;
+//! - [`simd`]: four `f64` lanes, portable or AVX, for kernels the auto-vectoriser
+//!   handles badly;
 //! - [`synthetic`]: a fixed synthetic measurement stream (aircraft on random passes or
 //!   a circle through a known Allen thermal) shared by the benchmark and the tests;
 //! - [`bench`]: the update-time benchmark behind `updraft bench filter`.
@@ -57,6 +59,7 @@ pub mod gauss;
 pub mod observation;
 pub mod regularize;
 pub mod resample;
+pub mod simd;
 pub mod synthetic;
 
 pub use filter::ThermalFilter;

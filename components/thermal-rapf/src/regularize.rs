@@ -12,6 +12,8 @@
 
 use nalgebra::{Matrix6, Vector6};
 
+use crate::simd::F64x4;
+
 /// Number of states `nx`.
 pub const NX: usize = 6;
 
@@ -64,73 +66,229 @@ pub fn sum(x: &[f64]) -> f64 {
     lanes_sum(acc)
 }
 
-/// `Σ wᵢ xᵢ`.
-#[inline(always)]
-fn wsum(w: &[f64], x: &[f64]) -> f64 {
-    let x = &x[..w.len()];
-    let mut acc = [0.0; LANES];
-    let (wc, xc) = (w.chunks_exact(LANES), x.chunks_exact(LANES));
-    let (wr, xr) = (wc.remainder(), xc.remainder());
-    for (wc, xc) in wc.zip(xc) {
-        for l in 0..LANES {
-            acc[l] += wc[l] * xc[l];
-        }
-    }
-    for (w, x) in wr.iter().zip(xr) {
-        acc[0] += w * x;
-    }
-    lanes_sum(acc)
+/// Particles per block of [`MomentSums::add`]: a block's 10 input and 6 centred
+/// columns take 8 KiB, so the passes over a block run in the L1 cache and the set is
+/// read from memory once, whatever N is (64 measured fastest of 64, 128, 256: at
+/// N = 10 000, 39 µs against 72 µs for 32 whole-set passes).
+pub const MOMENT_BLOCK: usize = 64;
+
+/// Running weighted moments of a particle set, fed block by block (in any number of
+/// calls, in a fixed order: deterministic). Each block's mean and centred products are
+/// computed in two passes over the block (accurate: no large-offset cancellation), and
+/// the blocks are combined by the pairwise update of Chan, Golub & LeVeque (1979):
+/// with `δ = m_b − m_a`, `W = W_a + W_b`: `m = m_a + δ W_b / W`,
+/// `M2 = M2_a + M2_b + δ δᵀ W_a W_b / W`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MomentSums {
+    /// `Σ w`.
+    w: f64,
+    /// `Σ w²`.
+    w2: f64,
+    /// The weighted mean of the states so far.
+    mean: [f64; NX],
+    /// `Σ w (x − mean)(x − mean)ᵀ`, upper triangle (`m2[a][b]`, `b ≥ a`).
+    m2: [[f64; NX]; NX],
+    /// `Σ w e` of the extra quantities.
+    extra: [f64; 3],
 }
 
-/// `Σ wᵢ (aᵢ − ma)(bᵢ − mb)`.
-#[inline(always)]
-fn wcov(w: &[f64], a: &[f64], ma: f64, b: &[f64], mb: f64) -> f64 {
-    let (a, b) = (&a[..w.len()], &b[..w.len()]);
-    let mut acc = [0.0; LANES];
-    let (wc, ac, bc) = (
-        w.chunks_exact(LANES),
-        a.chunks_exact(LANES),
-        b.chunks_exact(LANES),
-    );
-    let (wr, ar, br) = (wc.remainder(), ac.remainder(), bc.remainder());
-    for ((wc, ac), bc) in wc.zip(ac).zip(bc) {
-        for l in 0..LANES {
-            acc[l] += wc[l] * (ac[l] - ma) * (bc[l] - mb);
-        }
+impl Default for MomentSums {
+    fn default() -> Self {
+        Self::new()
     }
-    for ((w, a), b) in wr.iter().zip(ar).zip(br) {
-        acc[0] += w * (a - ma) * (b - mb);
-    }
-    lanes_sum(acc)
 }
 
-multiversion! {
-/// Weighted moments of `cols[k][i]` (state `k` of particle `i`) and of three extra
-/// per-particle quantities, weights `w` (normalised or not). Two passes (means, then
-/// centred products) for accuracy, each a set of short vectorisable reductions over
-/// contiguous columns.
-pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Moments {
-    let wtot = sum(w);
-    let inv = if wtot > 0.0 { 1.0 / wtot } else { 0.0 };
-    let mut mean = Vector6::zeros();
+impl MomentSums {
+    /// No particle yet.
+    pub const fn new() -> Self {
+        MomentSums {
+            w: 0.0,
+            w2: 0.0,
+            mean: [0.0; NX],
+            m2: [[0.0; NX]; NX],
+            extra: [0.0; 3],
+        }
+    }
+
+    /// Adds the particles `cols[k][i]`, extra quantities `extra[j][i]` and weights
+    /// `w[i]` (finite, ≥ 0; normalised or not), `i < w.len()`.
+    pub fn add(&mut self, cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) {
+        add_blocks(self, cols, extra, w);
+    }
+
+    /// The moments of everything added (zeros if the weights sum to 0).
+    pub fn finish(&self) -> Moments {
+        let inv = if self.w > 0.0 { 1.0 / self.w } else { 0.0 };
+        let mut cov = Matrix6::zeros();
+        for a in 0..NX {
+            for b in a..NX {
+                let v = self.m2[a][b] * inv;
+                cov[(a, b)] = v;
+                cov[(b, a)] = v;
+            }
+        }
+        let mean = if self.w > 0.0 {
+            Vector6::from(self.mean)
+        } else {
+            Vector6::zeros()
+        };
+        Moments {
+            mean,
+            cov,
+            extra_mean: self.extra.map(|e| e * inv),
+            sum_w2: self.w2 * inv * inv,
+        }
+    }
+}
+
+/// A block's column as vectors of [`LANES`].
+type Lanes = [[f64; LANES]; MOMENT_BLOCK / LANES];
+
+/// The block of `c` starting at `at`, as vectors.
+#[inline(always)]
+fn block_at(c: &[f64], at: usize) -> &Lanes {
+    let b: &[f64; MOMENT_BLOCK] = c[at..at + MOMENT_BLOCK].try_into().expect("one block");
+    b.as_chunks::<LANES>().0.try_into().expect("whole vectors")
+}
+
+/// [`MomentSums::add`]: AVX where the CPU has AVX2, else the portable lanes (the same
+/// operations: bit-identical).
+fn add_blocks(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn avx2(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) {
+            add_blocks_in::<crate::simd::Avx>(s, cols, extra, w)
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked just above).
+            return unsafe { avx2(s, cols, extra, w) };
+        }
+    }
+    add_blocks_in::<[f64; LANES]>(s, cols, extra, w)
+}
+
+/// [`add_blocks`] in lanes `V`, block by block of [`MOMENT_BLOCK`]; a last partial
+/// block is copied into zero-weight padding (it adds nothing), so the block kernel has
+/// fixed trip counts.
+#[inline(always)]
+fn add_blocks_in<V: F64x4>(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) {
+    let n = w.len();
+    let full = n / MOMENT_BLOCK;
+    for b in 0..full {
+        let at = b * MOMENT_BLOCK;
+        add_block::<V>(
+            s,
+            cols.map(|c| block_at(c, at)),
+            extra.map(|c| block_at(c, at)),
+            block_at(w, at),
+        );
+    }
+    let rest = full * MOMENT_BLOCK..n;
+    if !rest.is_empty() {
+        let pad = |c: &[f64]| {
+            let mut p = [0.0; MOMENT_BLOCK];
+            p[..rest.len()].copy_from_slice(&c[rest.clone()]);
+            p
+        };
+        let (pc, pe, pw) = (cols.map(pad), extra.map(pad), pad(w));
+        add_block::<V>(
+            s,
+            pc.each_ref().map(|c| block_at(c, 0)),
+            pe.each_ref().map(|c| block_at(c, 0)),
+            block_at(&pw, 0),
+        );
+    }
+}
+
+/// One block into `s`: its weighted sums, its centred products (two passes over the
+/// block, in the L1 cache), then combined with what came before.
+#[inline(always)]
+fn add_block<V: F64x4>(s: &mut MomentSums, x: [&Lanes; NX], e: [&Lanes; 3], w: &Lanes) {
+    const Q: usize = MOMENT_BLOCK / LANES;
+    // Pass 1: Σ w, Σ w², Σ w x, Σ w e.
+    let mut aw = V::zero();
+    let mut aw2 = V::zero();
+    let mut ax = [V::zero(); NX];
+    let mut ae = [V::zero(); 3];
+    for q in 0..Q {
+        let wq = V::load(&w[q]);
+        aw = aw.add(wq);
+        aw2 = aw2.add(wq.mul(wq));
+        for k in 0..NX {
+            ax[k] = ax[k].add(wq.mul(V::load(&x[k][q])));
+        }
+        for j in 0..3 {
+            ae[j] = ae[j].add(wq.mul(V::load(&e[j][q])));
+        }
+    }
+    let wb = aw.sum();
+    s.w2 += aw2.sum();
+    for (sum, acc) in s.extra.iter_mut().zip(ae) {
+        *sum += acc.sum();
+    }
+    if wb <= 0.0 || !wb.is_finite() {
+        return;
+    }
+    let inv = 1.0 / wb;
+    let mb: [f64; NX] = std::array::from_fn(|k| ax[k].sum() * inv);
+    // Pass 2: the centred columns, then row by row (the row index a constant, so its
+    // accumulators stay in registers) `Σ w d_a d_b`, b ≥ a.
+    let mut d: [Lanes; NX] = [[[0.0; LANES]; Q]; NX];
     for k in 0..NX {
-        mean[k] = wsum(w, cols[k]) * inv;
-    }
-    let mut cov = Matrix6::zeros();
-    for a in 0..NX {
-        for b in a..NX {
-            let v = wcov(w, cols[a], mean[a], cols[b], mean[b]) * inv;
-            cov[(a, b)] = v;
-            cov[(b, a)] = v;
+        let m = V::splat(mb[k]);
+        for q in 0..Q {
+            d[k][q] = V::load(&x[k][q]).sub(m).to_array();
         }
     }
-    Moments {
-        mean,
-        cov,
-        extra_mean: extra.map(|e| wsum(w, e) * inv),
-        sum_w2: wsum(w, w) * inv * inv,
+    let m2b = [
+        m2_row::<V, 0>(w, &d),
+        m2_row::<V, 1>(w, &d),
+        m2_row::<V, 2>(w, &d),
+        m2_row::<V, 3>(w, &d),
+        m2_row::<V, 4>(w, &d),
+        m2_row::<V, 5>(w, &d),
+    ];
+    // Combine with what came before (Chan et al.).
+    if s.w > 0.0 {
+        let wt = s.w + wb;
+        let f = wb / wt;
+        let g = s.w * f;
+        let delta: [f64; NX] = std::array::from_fn(|k| mb[k] - s.mean[k]);
+        for a in 0..NX {
+            for b in a..NX {
+                s.m2[a][b] += m2b[a][b] + delta[a] * delta[b] * g;
+            }
+            s.mean[a] += delta[a] * f;
+        }
+        s.w = wt;
+    } else {
+        s.mean = mb;
+        s.m2 = m2b;
+        s.w = wb;
     }
 }
+
+/// Row `A` of a block's centred products: `Σ w d_A d_b` for `b ≥ A` (0 below).
+#[inline(always)]
+fn m2_row<V: F64x4, const A: usize>(w: &Lanes, d: &[Lanes; NX]) -> [f64; NX] {
+    let mut acc = [V::zero(); NX];
+    for q in 0..MOMENT_BLOCK / LANES {
+        let wda = V::load(&w[q]).mul(V::load(&d[A][q]));
+        for b in A..NX {
+            acc[b] = acc[b].add(wda.mul(V::load(&d[b][q])));
+        }
+    }
+    std::array::from_fn(|b| if b >= A { acc[b].sum() } else { 0.0 })
+}
+
+/// Weighted moments of `cols[k][i]` (state `k` of particle `i`) and of three extra
+/// per-particle quantities, weights `w` (finite, ≥ 0; normalised or not): one
+/// [`MomentSums`] over the whole set.
+pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Moments {
+    let mut s = MomentSums::new();
+    s.add(cols, extra, w);
+    s.finish()
 }
 
 /// Weighted mean and covariance of a struct-of-arrays particle set
@@ -363,6 +521,99 @@ mod tests {
                 w
             };
         }
+    }
+
+    /// A particle set far from the origin with a small spread, zero weights among
+    /// them, and a length that is not a multiple of the block.
+    fn moment_set(n: usize) -> (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>) {
+        let h = |i: usize, k: usize| ((i * 7919 + k * 104_729) % 1000) as f64 / 1000.0 - 0.5;
+        let cols = (0..NX)
+            .map(|k| {
+                (0..n)
+                    .map(|i| 1.0e5 * (k + 1) as f64 + (k + 1) as f64 * h(i, k) + 0.3 * h(i, 0))
+                    .collect()
+            })
+            .collect();
+        let extra = (0..3)
+            .map(|j| (0..n).map(|i| 50.0 + h(i, j + 7)).collect())
+            .collect();
+        let w = (0..n)
+            .map(|i| {
+                if i % 5 == 3 || (130..200).contains(&i) {
+                    0.0
+                } else {
+                    0.5 + h(i, 11)
+                }
+            })
+            .collect();
+        (cols, extra, w)
+    }
+
+    /// The textbook two passes over the whole set, in plain `f64`.
+    fn two_pass(cols: &[Vec<f64>], extra: &[Vec<f64>], w: &[f64]) -> Moments {
+        let wt: f64 = w.iter().sum();
+        let mean: [f64; NX] =
+            std::array::from_fn(|k| cols[k].iter().zip(w).map(|(x, w)| x * w).sum::<f64>() / wt);
+        let mut cov = Matrix6::zeros();
+        for a in 0..NX {
+            for b in 0..NX {
+                cov[(a, b)] = (0..w.len())
+                    .map(|i| w[i] * (cols[a][i] - mean[a]) * (cols[b][i] - mean[b]))
+                    .sum::<f64>()
+                    / wt;
+            }
+        }
+        Moments {
+            mean: Vector6::from(mean),
+            cov,
+            extra_mean: std::array::from_fn(|j| {
+                extra[j].iter().zip(w).map(|(x, w)| x * w).sum::<f64>() / wt
+            }),
+            sum_w2: w.iter().map(|w| w * w).sum::<f64>() / (wt * wt),
+        }
+    }
+
+    #[test]
+    fn blocked_moments_match_two_passes_and_both_lane_paths_agree() {
+        for n in [1, 3, MOMENT_BLOCK, 1000, 10_007] {
+            let (cols, extra, w) = moment_set(n);
+            let c: [&[f64]; NX] = std::array::from_fn(|k| &cols[k][..]);
+            let e: [&[f64]; 3] = std::array::from_fn(|j| &extra[j][..]);
+            let got = weighted_moments(c, e, &w);
+            let want = two_pass(&cols, &extra, &w);
+            // Spreads of ~0.1–1 m at 1e5–6e5 m from the origin: a one-pass Σ x² would
+            // lose ~11 digits here; the centred blocks keep ~1e-9 relative.
+            for a in 0..NX {
+                assert!(
+                    (got.mean[a] - want.mean[a]).abs() < 1e-9 * want.mean[a].abs(),
+                    "n {n} mean {a}"
+                );
+                for b in 0..NX {
+                    let scale = (want.cov[(a, a)] * want.cov[(b, b)]).sqrt().max(1e-300);
+                    assert!(
+                        (got.cov[(a, b)] - want.cov[(a, b)]).abs() <= 1e-9 * scale,
+                        "n {n} cov ({a},{b}): {} vs {}",
+                        got.cov[(a, b)],
+                        want.cov[(a, b)]
+                    );
+                }
+            }
+            for j in 0..3 {
+                assert!((got.extra_mean[j] - want.extra_mean[j]).abs() < 1e-12 * 50.0);
+            }
+            assert!((got.sum_w2 - want.sum_w2).abs() < 1e-12 * want.sum_w2);
+            // The dispatched path (AVX where available) and the portable lanes: the
+            // same bits.
+            let mut portable = MomentSums::new();
+            add_blocks_in::<[f64; LANES]>(&mut portable, c, e, &w);
+            assert_eq!(portable.finish(), got, "n {n}");
+        }
+        // All weights zero: zeros, no NaN.
+        let (cols, extra, _) = moment_set(100);
+        let c: [&[f64]; NX] = std::array::from_fn(|k| &cols[k][..]);
+        let e: [&[f64]; 3] = std::array::from_fn(|j| &extra[j][..]);
+        let m = weighted_moments(c, e, &[0.0; 100]);
+        assert!(m.mean.iter().chain(m.cov.iter()).all(|&v| v == 0.0) && m.sum_w2 == 0.0);
     }
 
     #[test]
