@@ -424,6 +424,9 @@ pub struct Scratch {
     frac: Vec<f32>,
     g: Vec<f32>,
     dg: Vec<f32>,
+    r2: Vec<f32>,
+    hp: Vec<f32>,
+    wc: Vec<f32>,
 }
 
 impl Scratch {
@@ -441,6 +444,9 @@ impl Scratch {
             frac: vec![0.0; n],
             g: vec![0.0; n],
             dg: vec![0.0; n],
+            r2: vec![0.0; n],
+            hp: vec![0.0; n],
+            wc: vec![0.0; n],
         }
     }
 }
@@ -485,7 +491,10 @@ fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc:
     }
 }
 
-/// [`body`] on one block (`len ≤ BLOCK`).
+/// [`body`] on one block (`len ≤ BLOCK`). The passes are pure `f32` loops, the
+/// conversions from and to the `f64` columns loops of their own: a loop that mixes the
+/// two widths is vectorised four lanes wide (the `f64` width), half of what AVX holds
+/// in `f32`.
 #[inline(always)]
 fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc: &mut Scratch) {
     let [hp, r2, wc] = out;
@@ -498,7 +507,15 @@ fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc:
         &mut sc.zi[..n],
         &mut sc.ws[..n],
     );
-    let (r, cz, pos, frac) = (
+    for i in 0..n {
+        // The offsets in f64 (positions are ~1e3 m), then single precision.
+        dx[i] = (c.x_m - x[i]) as f32;
+        dy[i] = (c.y_m - y[i]) as f32;
+        zf[i] = zi[i] as f32;
+        wf[i] = ws[i] as f32;
+    }
+    let (r2f, r, cz, pos, frac) = (
+        &mut sc.r2[..n],
         &mut sc.r[..n],
         &mut sc.cz[..n],
         &mut sc.pos[..n],
@@ -506,16 +523,9 @@ fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc:
     );
     let mut ring_count = 0u32;
     for i in 0..n {
-        // The offsets in f64 (positions are ~1e3 m), then single precision.
-        let (ddx, ddy) = ((c.x_m - x[i]) as f32, (c.y_m - y[i]) as f32);
-        let (z, w) = (zi[i] as f32, ws[i] as f32);
-        let (a, b, c_, d, e, ring) = pass1(c, ddx, ddy, z, w);
+        let (a, b, c_, d, e, ring) = pass1(c, dx[i], dy[i], zf[i], wf[i]);
         ring_count += u32::from(ring);
-        dx[i] = ddx;
-        dy[i] = ddy;
-        zf[i] = z;
-        wf[i] = w;
-        r2[i] = f64::from(a);
+        r2f[i] = a;
         r[i] = b;
         cz[i] = c_;
         pos[i] = d;
@@ -529,23 +539,28 @@ fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc:
     }
     // The ring's polynomials only for a block where some particle has a ring.
     if ring_count > 0 {
-        pass3_block::<true>(c, sc, &mut hp[..n], &mut wc[..n]);
+        pass3_block::<true>(c, sc, n);
     } else {
-        pass3_block::<false>(c, sc, &mut hp[..n], &mut wc[..n]);
+        pass3_block::<false>(c, sc, n);
+    }
+    let (hpf, wcf, r2f) = (&sc.hp[..n], &sc.wc[..n], &sc.r2[..n]);
+    for i in 0..n {
+        hp[i] = f64::from(hpf[i]);
+        wc[i] = f64::from(wcf[i]);
+        r2[i] = f64::from(r2f[i]);
     }
 }
 
-/// Pass 3 over a block whose passes 1 and 2 filled `sc`.
+/// Pass 3 over the first `n` particles of a block whose passes 1 and 2 filled `sc`.
 #[inline(always)]
-fn pass3_block<const RING: bool>(c: &Consts, sc: &Scratch, hp: &mut [f64], wc: &mut [f64]) {
-    let n = hp.len();
+fn pass3_block<const RING: bool>(c: &Consts, sc: &mut Scratch, n: usize) {
     let (dx, dy, zf, wf) = (&sc.dx[..n], &sc.dy[..n], &sc.zi[..n], &sc.ws[..n]);
     let (r, cz, g, dg) = (&sc.r[..n], &sc.cz[..n], &sc.g[..n], &sc.dg[..n]);
-    let wc = &mut wc[..n];
+    let (hp, wc) = (&mut sc.hp[..n], &mut sc.wc[..n]);
     for i in 0..n {
         let (h, w) = pass3::<RING>(c, dx[i], dy[i], zf[i], wf[i], r[i], cz[i], g[i], dg[i]);
-        hp[i] = f64::from(h);
-        wc[i] = f64::from(w);
+        hp[i] = h;
+        wc[i] = w;
     }
 }
 
