@@ -10,6 +10,8 @@
 
 use std::f64::consts::{LN_2, SQRT_2};
 
+use crate::simd::Real;
+
 /// High and low parts of ln 2 (Cody–Waite): `LN2_HI` has zeros in its low bits, so
 /// `k · LN2_HI` is exact for |k| < 2¹¹.
 const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
@@ -45,14 +47,22 @@ pub fn ln(x: f64) -> f64 {
 }
 
 /// `exp y`; `y` is clamped to [−708, 708] (so the result is finite and normal: below
-/// −708 it is ≤ 3e-308, i.e. 0 for every use here).
+/// −708 it is ≤ 3e-308, i.e. 0 for every use here; a NaN gives that too).
 #[inline(always)]
 pub fn exp(y: f64) -> f64 {
-    let y = y.clamp(-708.0, 708.0);
+    exp_lanes(y)
+}
+
+/// [`exp`] lane by lane, in any [`Real`] lanes (the same bits in each).
+#[inline(always)]
+pub fn exp_lanes<V: Real>(y: V) -> V {
+    // max/min, not clamp: a NaN maps to −708 (no NaN inside; callers discard it).
+    let y = y.pick_max(V::splat(-708.0)).pick_min(V::splat(708.0));
     // Round to nearest by the 1.5 · 2⁵² trick (`round` is a call without SSE4.1).
     const SHIFTER: f64 = 6_755_399_441_055_744.0;
-    let k = (y * (1.0 / LN_2) + SHIFTER) - SHIFTER;
-    let r = (y - k * LN2_HI) - k * LN2_LO;
+    let kplus = y.mul(V::splat(1.0 / LN_2)).add(V::splat(SHIFTER));
+    let k = kplus.sub(V::splat(SHIFTER));
+    let r = y.sub(k.mul(V::splat(LN2_HI))).sub(k.mul(V::splat(LN2_LO)));
     // Taylor to r¹³ on |r| ≤ 0.347 (the first omitted term is < 1.5e-17), by
     // Estrin's scheme (see `ln`).
     const F: [f64; 14] = [
@@ -71,18 +81,17 @@ pub fn exp(y: f64) -> f64 {
         1.0 / 479_001_600.0,
         1.0 / 6_227_020_800.0,
     ];
-    let r2 = r * r;
-    let r4 = r2 * r2;
-    let r8 = r4 * r4;
-    let q = |k: usize| F[k] + r * F[k + 1];
-    let p =
-        ((q(0) + r2 * q(2)) + r4 * (q(4) + r2 * q(6))) + r8 * ((q(8) + r2 * q(10)) + r4 * q(12));
+    let r2 = r.mul(r);
+    let r4 = r2.mul(r2);
+    let r8 = r4.mul(r4);
+    let q = |k: usize| V::splat(F[k]).add(r.mul(V::splat(F[k + 1])));
+    let lo = q(0).add(r2.mul(q(2))).add(r4.mul(q(4).add(r2.mul(q(6)))));
+    let hi = q(8).add(r2.mul(q(10))).add(r4.mul(q(12)));
+    let p = lo.add(r8.mul(hi));
     // 2^k with k in [−1021, 1021]: a valid normal exponent. The low bits of
     // `y / ln 2 + SHIFTER` hold k + 2⁵¹; shifted by 52 only (k + 1023) mod 2¹² stays:
     // no float-to-integer conversion, so the loops around this vectorise.
-    let kb = (y * (1.0 / LN_2) + SHIFTER).to_bits();
-    let scale = f64::from_bits(kb.wrapping_add(1023) << 52);
-    p * scale
+    p.mul(kplus.bits_add_shl(1023, 52))
 }
 
 /// `x^k` for `x ≥ 0` and `k > 0`: `exp(k ln x)`, 0 at `x = 0`.
@@ -117,6 +126,34 @@ mod tests {
             a.abs()
         } else {
             ((a - b) / b).abs()
+        }
+    }
+
+    #[test]
+    fn exp_lanes_give_the_same_bits_in_every_back_end() {
+        let ys: Vec<f64> = (0..4001)
+            .map(|i| -750.0 + 1500.0 * i as f64 / 4000.0)
+            .chain([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 1e-300])
+            .collect();
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn avx(y: &[f64; 4]) -> [f64; 4] {
+            use crate::simd::{Avx, F64x4};
+            exp_lanes(Avx::load(y)).to_array()
+        }
+        for c in ys.chunks(4) {
+            let mut y = [0.0; 4];
+            y[..c.len()].copy_from_slice(c);
+            let scalar = y.map(exp);
+            let array = exp_lanes(y);
+            assert_eq!(scalar.map(f64::to_bits), array.map(f64::to_bits), "{y:?}");
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 is available (checked just above).
+                let v = unsafe { avx(&y) };
+                assert_eq!(scalar.map(f64::to_bits), v.map(f64::to_bits), "{y:?}");
+            }
+            assert!(scalar.iter().all(|v| v.is_finite() && *v > 0.0));
         }
     }
 

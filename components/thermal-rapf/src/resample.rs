@@ -2,6 +2,8 @@
 //! filter here, kept free of the thermal model so it can be checked on a
 //! textbook linear-Gaussian problem against the Kalman filter (see the tests).
 
+use crate::simd::{F64x4, Real};
+
 /// Likelihoods below `e^LOG_WEIGHT_FLOOR ≈ 1e-30` of the best particle's (in the
 /// exponent) are set to 0. Why: such a weight changes no estimate (at N = 10⁶ the
 /// neglected mass is ≤ 1e-24), but weights of 1e-300 make the moment products
@@ -49,57 +51,74 @@ pub fn normalise(a: &[f64], s: &[f64], w: &mut [f64]) -> Option<f64> {
     finish(w, m, sum)
 }
 
-multiversion! {
 /// [`normalise`] with every scale factor 1: likelihood `exp(a[i])`. Returns
 /// `ln Σ exp(a)`, or `None` when no entry is finite (`w` left uniform). Branch-free
-/// loops with four partial maxima and sums (a fixed order: deterministic), vectorised.
+/// loops over explicit four-lane vectors (AVX where the CPU has AVX2: the
+/// auto-vectoriser made two-lane code of them), four partial maxima and sums in a fixed
+/// order: deterministic, and the same bits on either path.
 pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn avx2(a: &[f64], w: &mut [f64]) -> Option<f64> {
+            normalise_exp_in::<crate::simd::Avx>(a, w)
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked just above).
+            return unsafe { avx2(a, w) };
+        }
+    }
+    normalise_exp_in::<[f64; 4]>(a, w)
+}
+
+/// [`normalise_exp`] in lanes `V`.
+#[inline(always)]
+pub(crate) fn normalise_exp_in<V: F64x4>(a: &[f64], w: &mut [f64]) -> Option<f64> {
     debug_assert!(a.len() == w.len());
     let n = w.len();
     let a = &a[..n];
-    let mut mx = [f64::NEG_INFINITY; 4];
-    let chunks = a.chunks_exact(4);
-    for &ai in chunks.remainder() {
-        // NaN compares false: ignored.
-        mx[0] = if ai > mx[0] { ai } else { mx[0] };
+    let (a4, ar) = a.as_chunks::<4>();
+    let mut mx = V::splat(f64::NEG_INFINITY);
+    for c in a4 {
+        // `pick_max(x, m)`: x if x > m; a NaN compares false and is ignored.
+        mx = V::load(c).pick_max(mx);
     }
-    for c in chunks {
-        for l in 0..4 {
-            mx[l] = if c[l] > mx[l] { c[l] } else { mx[l] };
-        }
+    let mut mx = mx.to_array();
+    for &ai in ar {
+        mx[0] = ai.pick_max(mx[0]);
     }
-    let m01 = if mx[1] > mx[0] { mx[1] } else { mx[0] };
-    let m23 = if mx[3] > mx[2] { mx[3] } else { mx[2] };
-    let m = if m23 > m01 { m23 } else { m01 };
+    let m = mx[3].pick_max(mx[2]).pick_max(mx[1].pick_max(mx[0]));
     if !m.is_finite() || n == 0 {
         w.fill(1.0 / n.max(1) as f64);
         return None;
     }
-    let mut acc = [0.0; 4];
-    let mut wc = w.chunks_exact_mut(4);
-    let ac = a.chunks_exact(4);
-    let ar = ac.remainder();
-    for (wc, ac) in (&mut wc).zip(ac) {
-        for l in 0..4 {
-            // exp of a non-positive number, inlined (`fastmath`); below the floor (NaN
-            // and −∞ too) 0, see [`LOG_WEIGHT_FLOOR`].
-            let d = ac[l] - m;
-            let e = crate::fastmath::exp(d);
-            let v = if d > LOG_WEIGHT_FLOOR { e } else { 0.0 };
-            wc[l] = v;
-            acc[l] += v;
-        }
+    // exp of a non-positive number; below the floor (NaN and −∞ too) 0, see
+    // [`LOG_WEIGHT_FLOOR`].
+    #[inline(always)]
+    fn weight<V: Real>(ai: V, m: V) -> V {
+        let d = ai.sub(m);
+        d.select_gt(
+            V::splat(LOG_WEIGHT_FLOOR),
+            crate::fastmath::exp_lanes(d),
+            V::splat(0.0),
+        )
     }
-    for (wi, &ai) in wc.into_remainder().iter_mut().zip(ar) {
-        let d = ai - m;
-        let e = crate::fastmath::exp(d);
-        let v = if d > LOG_WEIGHT_FLOOR { e } else { 0.0 };
+    let mut acc = V::zero();
+    let vm = V::splat(m);
+    let (w4, wr) = w.as_chunks_mut::<4>();
+    for (wc, ac) in w4.iter_mut().zip(a4) {
+        let v = weight(V::load(ac), vm);
+        *wc = v.to_array();
+        acc = acc.add(v);
+    }
+    let mut acc = acc.to_array();
+    for (wi, &ai) in wr.iter_mut().zip(ar) {
+        let v = weight(ai, m);
         *wi = v;
         acc[0] += v;
     }
     let sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     finish(w, m, sum)
-}
 }
 
 /// The common end of [`normalise`] and [`normalise_exp`]: `w` (unnormalised
@@ -145,5 +164,52 @@ pub fn low_variance(w: &[f64], u0: f64, out: &mut [u32]) {
             c += w[i];
         }
         *o = i as u32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normalise_exp_paths_agree_and_handle_bad_entries() {
+        let a: Vec<f64> = (0..1003)
+            .map(|i| match i % 97 {
+                5 => f64::NAN,
+                6 => f64::NEG_INFINITY,
+                7 => -1.0e6,
+                _ => -0.5 * ((i * 37 % 101) as f64 / 9.0).powi(2),
+            })
+            .collect();
+        let (mut w1, mut w2) = (vec![0.0; a.len()], vec![0.0; a.len()]);
+        let l1 = normalise_exp(&a, &mut w1).expect("finite entries");
+        let l2 = normalise_exp_in::<[f64; 4]>(&a, &mut w2).expect("finite entries");
+        assert_eq!(l1.to_bits(), l2.to_bits());
+        assert_eq!(w1, w2);
+        // Against the plain formula.
+        let m = a
+            .iter()
+            .cloned()
+            .filter(|x| x.is_finite())
+            .fold(f64::MIN, f64::max);
+        let e: Vec<f64> = a
+            .iter()
+            .map(|&x| {
+                if x - m > LOG_WEIGHT_FLOOR {
+                    (x - m).exp()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let s: f64 = e.iter().sum();
+        for (wi, ei) in w1.iter().zip(&e) {
+            assert!((wi - ei / s).abs() <= 1e-14 * (ei / s) + 1e-300);
+        }
+        assert!((l1 - (m + s.ln())).abs() < 1e-12);
+        // Nothing finite: uniform, None.
+        let mut w = vec![0.0; 10];
+        assert_eq!(normalise_exp(&[f64::NAN; 10], &mut w), None);
+        assert!(w.iter().all(|&x| x == 0.1));
     }
 }

@@ -1,26 +1,45 @@
-//! Four `f64` lanes, written once for two back ends: a plain array (portable) and an
-//! AVX vector (x86-64). A kernel generic over [`F64x4`] compiles to explicit vector
-//! instructions where the compiler's auto-vectoriser shuffles (reductions into many
-//! accumulators, e.g. the 21 products of a covariance).
+//! `f64` lanes written once for three back ends: a scalar, a plain array of four
+//! (portable) and an AVX vector of four (x86-64). A kernel generic over [`Real`] (or
+//! [`F64x4`]) compiles to explicit vector instructions where the compiler's
+//! auto-vectoriser would shuffle (reductions into many accumulators, e.g. the 21
+//! products of a covariance) or settle for two-lane `xmm` code.
 //!
-//! Both back ends do the same IEEE operations per lane (add, subtract, multiply; no
-//! fused multiply-add), and [`F64x4::sum`] adds the lanes in one fixed order, so a
-//! kernel gives bit-identical results on either (a test checks it).
+//! Every back end does the same IEEE operations per lane (add, subtract, multiply; no
+//! fused multiply-add), the comparisons have the semantics of the x86 instructions
+//! (`pick_max(a, b)` is `if a > b { a } else { b }`: a NaN in `a` gives `b`), and
+//! [`F64x4::sum`] adds the lanes in one fixed order, so a kernel gives bit-identical
+//! results on each (tests check it).
 
-/// Four `f64` lanes.
-pub trait F64x4: Copy {
-    /// All lanes 0.
-    fn zero() -> Self;
+/// `f64` lanes and the lane-wise operations the kernels use.
+pub trait Real: Copy {
     /// All lanes `x`.
     fn splat(x: f64) -> Self;
+    /// `self + o`.
+    fn add(self, o: Self) -> Self;
+    /// `self − o`.
+    fn sub(self, o: Self) -> Self;
+    /// `self · o`.
+    fn mul(self, o: Self) -> Self;
+    /// `if self > o { self } else { o }`.
+    fn pick_max(self, o: Self) -> Self;
+    /// `if self < o { self } else { o }`.
+    fn pick_min(self, o: Self) -> Self;
+    /// `if self > o { a } else { b }`.
+    fn select_gt(self, o: Self, a: Self, b: Self) -> Self;
+    /// The IEEE bits of `self` plus `add`, shifted left by `shift`, as an `f64` (the
+    /// exponent-field trick of `exp`).
+    fn bits_add_shl(self, add: u64, shift: u32) -> Self;
+}
+
+/// Four `f64` lanes.
+pub trait F64x4: Real {
+    /// All lanes 0.
+    #[inline(always)]
+    fn zero() -> Self {
+        Self::splat(0.0)
+    }
     /// The lanes of `a`.
     fn load(a: &[f64; 4]) -> Self;
-    /// Lane-wise `self + o`.
-    fn add(self, o: Self) -> Self;
-    /// Lane-wise `self − o`.
-    fn sub(self, o: Self) -> Self;
-    /// Lane-wise `self · o`.
-    fn mul(self, o: Self) -> Self;
     /// The lanes as an array.
     fn to_array(self) -> [f64; 4];
     /// `(l0 + l1) + (l2 + l3)`.
@@ -31,18 +50,45 @@ pub trait F64x4: Copy {
     }
 }
 
-impl F64x4 for [f64; 4] {
+impl Real for f64 {
     #[inline(always)]
-    fn zero() -> Self {
-        [0.0; 4]
+    fn splat(x: f64) -> Self {
+        x
     }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        self + o
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        self - o
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        self * o
+    }
+    #[inline(always)]
+    fn pick_max(self, o: Self) -> Self {
+        if self > o { self } else { o }
+    }
+    #[inline(always)]
+    fn pick_min(self, o: Self) -> Self {
+        if self < o { self } else { o }
+    }
+    #[inline(always)]
+    fn select_gt(self, o: Self, a: Self, b: Self) -> Self {
+        if self > o { a } else { b }
+    }
+    #[inline(always)]
+    fn bits_add_shl(self, add: u64, shift: u32) -> Self {
+        f64::from_bits(self.to_bits().wrapping_add(add) << shift)
+    }
+}
+
+impl Real for [f64; 4] {
     #[inline(always)]
     fn splat(x: f64) -> Self {
         [x; 4]
-    }
-    #[inline(always)]
-    fn load(a: &[f64; 4]) -> Self {
-        *a
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
@@ -57,6 +103,29 @@ impl F64x4 for [f64; 4] {
         std::array::from_fn(|l| self[l] * o[l])
     }
     #[inline(always)]
+    fn pick_max(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].pick_max(o[l]))
+    }
+    #[inline(always)]
+    fn pick_min(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].pick_min(o[l]))
+    }
+    #[inline(always)]
+    fn select_gt(self, o: Self, a: Self, b: Self) -> Self {
+        std::array::from_fn(|l| self[l].select_gt(o[l], a[l], b[l]))
+    }
+    #[inline(always)]
+    fn bits_add_shl(self, add: u64, shift: u32) -> Self {
+        std::array::from_fn(|l| self[l].bits_add_shl(add, shift))
+    }
+}
+
+impl F64x4 for [f64; 4] {
+    #[inline(always)]
+    fn load(a: &[f64; 4]) -> Self {
+        *a
+    }
+    #[inline(always)]
     fn to_array(self) -> [f64; 4] {
         self
     }
@@ -65,48 +134,71 @@ impl F64x4 for [f64; 4] {
 /// An AVX vector of four `f64`.
 ///
 /// Only ever used inside functions compiled with `#[target_feature(enable = "avx2")]`
-/// and entered after `is_x86_feature_detected!("avx2")` (the [`crate::multiversion`]
-/// pattern): that is what makes the intrinsics below sound, and lets them inline.
+/// and entered after `is_x86_feature_detected!("avx2")` (the `multiversion!` pattern
+/// of this crate): that is what makes the intrinsics below sound, and lets them
+/// inline.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
 pub struct Avx(std::arch::x86_64::__m256d);
 
+// SAFETY (every `unsafe` block below): AVX2 is available wherever `Avx` is used (see
+// the type's docs); loads and stores go through references to four `f64`.
 #[cfg(target_arch = "x86_64")]
-impl F64x4 for Avx {
-    #[inline(always)]
-    fn zero() -> Self {
-        // SAFETY: AVX is available wherever `Avx` is used (see the type's docs).
-        Avx(unsafe { std::arch::x86_64::_mm256_setzero_pd() })
-    }
+impl Real for Avx {
     #[inline(always)]
     fn splat(x: f64) -> Self {
-        // SAFETY: as in `zero`.
         Avx(unsafe { std::arch::x86_64::_mm256_set1_pd(x) })
     }
     #[inline(always)]
-    fn load(a: &[f64; 4]) -> Self {
-        // SAFETY: as in `zero`; `a` holds four f64 (an unaligned load).
-        Avx(unsafe { std::arch::x86_64::_mm256_loadu_pd(a.as_ptr()) })
-    }
-    #[inline(always)]
     fn add(self, o: Self) -> Self {
-        // SAFETY: as in `zero`.
         Avx(unsafe { std::arch::x86_64::_mm256_add_pd(self.0, o.0) })
     }
     #[inline(always)]
     fn sub(self, o: Self) -> Self {
-        // SAFETY: as in `zero`.
         Avx(unsafe { std::arch::x86_64::_mm256_sub_pd(self.0, o.0) })
     }
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
-        // SAFETY: as in `zero`.
         Avx(unsafe { std::arch::x86_64::_mm256_mul_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn pick_max(self, o: Self) -> Self {
+        // `maxpd a, b`: a if a > b, else b (also when either is NaN).
+        Avx(unsafe { std::arch::x86_64::_mm256_max_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn pick_min(self, o: Self) -> Self {
+        Avx(unsafe { std::arch::x86_64::_mm256_min_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn select_gt(self, o: Self, a: Self, b: Self) -> Self {
+        use std::arch::x86_64::*;
+        // Ordered, quiet: false when either is NaN, as `>`.
+        unsafe {
+            let m = _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0);
+            Avx(_mm256_blendv_pd(b.0, a.0, m))
+        }
+    }
+    #[inline(always)]
+    fn bits_add_shl(self, add: u64, shift: u32) -> Self {
+        use std::arch::x86_64::*;
+        unsafe {
+            let b = _mm256_add_epi64(_mm256_castpd_si256(self.0), _mm256_set1_epi64x(add as i64));
+            let s = _mm_cvtsi32_si128(shift as i32);
+            Avx(_mm256_castsi256_pd(_mm256_sll_epi64(b, s)))
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl F64x4 for Avx {
+    #[inline(always)]
+    fn load(a: &[f64; 4]) -> Self {
+        Avx(unsafe { std::arch::x86_64::_mm256_loadu_pd(a.as_ptr()) })
     }
     #[inline(always)]
     fn to_array(self) -> [f64; 4] {
         let mut a = [0.0; 4];
-        // SAFETY: as in `zero`; `a` has room for four f64 (an unaligned store).
         unsafe { std::arch::x86_64::_mm256_storeu_pd(a.as_mut_ptr(), self.0) };
         a
     }
