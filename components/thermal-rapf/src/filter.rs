@@ -671,28 +671,10 @@ impl ThermalFilter {
         let c_health = finite_or(ratio, 0.0).min(1.0);
         let trust = finite_or(c_spread * c_fit * c_health, 0.0).clamp(0.0, 1.0);
 
-        // Resample into the back buffer, then swap: `q` keeps the weighted set.
+        // Resample into the back buffer, then swap: `q` keeps the weighted set. The
+        // regularized kinds move each copy by their jitter in the same pass.
         let u0: f64 = self.rng.random();
         resample::low_variance(&self.w, u0, &mut self.idx);
-        {
-            // Every column cut to n, so the index checks below are provably in range
-            // and compile away.
-            let [px, py, pu, pv, pz, pw] = self.p.cols().map(|c| &c[..n]);
-            let [qx, qy, qu, qv, qz, qw] = self.q.cols_mut().map(|c| &mut c[..n]);
-            for (m, &j) in self.idx[..n].iter().enumerate() {
-                // `low_variance` returns indices < n.
-                let j = (j as usize).min(n - 1);
-                qx[m] = px[j];
-                qy[m] = py[j];
-                qu[m] = pu[j];
-                qv[m] = pv[j];
-                qz[m] = pz[j];
-                qw[m] = pw[j];
-            }
-        }
-        std::mem::swap(&mut self.p, &mut self.q);
-        self.weighted_cloud = true;
-
         if self.kind.is_regularized() {
             let (d, fallback) = regularize::covariance_factor(&cov);
             if fallback {
@@ -712,9 +694,26 @@ impl ThermalFilter {
                 self.wstar_sigma_mps * self.wstar_sigma_mps,
             ];
             let l = regularize::fused_factor(h, &d, q);
-            self.regularize_all(&l);
+            self.resample_regularized(&l);
             self.walk_ahead_s = self.period_ns as f64 * 1e-9;
+        } else {
+            // Every column cut to n, so the index checks below are provably in range
+            // and compile away.
+            let [px, py, pu, pv, pz, pw] = self.p.cols().map(|c| &c[..n]);
+            let [qx, qy, qu, qv, qz, qw] = self.q.cols_mut().map(|c| &mut c[..n]);
+            for (m, &j) in self.idx[..n].iter().enumerate() {
+                // `low_variance` returns indices < n.
+                let j = (j as usize).min(n - 1);
+                qx[m] = px[j];
+                qy[m] = py[j];
+                qu[m] = pu[j];
+                qv[m] = pv[j];
+                qz[m] = pz[j];
+                qw[m] = pw[j];
+            }
         }
+        std::mem::swap(&mut self.p, &mut self.q);
+        self.weighted_cloud = true;
 
         let mut injected = 0usize;
         if self.kind.is_adaptive() {
@@ -800,9 +799,9 @@ impl ThermalFilter {
         }
     }
 
-    /// `x += L ε` for every particle (`L` lower triangular, `ε ~ N(0, I)`), then the
-    /// drift cap and the floors of `zi`, `w*`.
-    fn regularize_all(&mut self, l: &Matrix6<f64>) {
+    /// The resampled set (`idx`, from `p`) moved by `L ε` (`L` lower triangular,
+    /// `ε ~ N(0, I)`), with the drift cap and the floors of `zi`, `w*`, into `q`.
+    fn resample_regularized(&mut self, l: &Matrix6<f64>) {
         let n = self.n;
         let eps = &mut self.eps[..NX * n];
         self.gauss.fill(eps);
@@ -812,13 +811,18 @@ impl ThermalFilter {
                 *e = l[(r, c)];
             }
         }
-        regularize::jitter_columns(
+        let eps: [&[f64]; NX] = std::array::from_fn(|c| &eps[c * n..(c + 1) * n]);
+        regularize::resample_jitter(
             &lt,
             eps,
-            self.p.cols_mut(),
-            MAX_DRIFT_SPEED_MPS,
-            ZI_FLOOR_M,
-            WSTAR_FLOOR_MPS,
+            &self.idx[..n],
+            self.p.cols().map(|c| &c[..n]),
+            self.q.cols_mut(),
+            regularize::JitterLimits {
+                max_speed_mps: MAX_DRIFT_SPEED_MPS,
+                zi_floor_m: ZI_FLOOR_M,
+                wstar_floor_mps: WSTAR_FLOOR_MPS,
+            },
         );
     }
 

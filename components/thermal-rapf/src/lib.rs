@@ -26,27 +26,25 @@
 //! [`ThermalFilter::new`], an update allocates nothing (tested with a counting global
 //! allocator) and costs O(N).
 
-/// `$vis fn $name(args) -> ret { body }`, whose body is compiled twice: for the
-/// baseline target and for AVX2, chosen at run time (`is_x86_feature_detected!`,
-/// cached). The body is plain IEEE arithmetic without fused multiply-add, so both
-/// give bit-identical results; AVX2 only lets the compiler use 4-wide vectors.
-macro_rules! multiversion {
-    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+/// `$vis fn $name(args) -> ret` calling `$generic::<V>(args)` with `V` the AVX lanes
+/// ([`simd::Avx`], in a function compiled for AVX2) when the CPU has AVX2 (detected at
+/// run time, cached), else the portable lanes `[f64; 4]`. Both do the same IEEE
+/// operations without fused multiply-add, so they give bit-identical results.
+macro_rules! dispatch_lanes {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $(-> $ret:ty)? = $generic:ident) => {
         $(#[$m])* $vis fn $name($($arg: $ty),*) $(-> $ret)? {
-            #[inline(always)]
-            fn inner($($arg: $ty),*) $(-> $ret)? $body
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx2")]
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
-                    inner($($arg),*)
+                    $generic::<crate::simd::Avx>($($arg),*)
                 }
                 if std::is_x86_feature_detected!("avx2") {
                     // SAFETY: AVX2 is available (checked just above).
                     return unsafe { avx2($($arg),*) };
                 }
             }
-            inner($($arg),*)
+            $generic::<[f64; 4]>($($arg),*)
         }
     };
 }

@@ -12,7 +12,7 @@
 
 use nalgebra::{Matrix6, Vector6};
 
-use crate::simd::F64x4;
+use crate::simd::{F64x4, Real};
 
 /// Number of states `nx`.
 pub const NX: usize = 6;
@@ -151,21 +151,10 @@ fn block_at(c: &[f64], at: usize) -> &Lanes {
     b.as_chunks::<LANES>().0.try_into().expect("whole vectors")
 }
 
+dispatch_lanes! {
 /// [`MomentSums::add`]: AVX where the CPU has AVX2, else the portable lanes (the same
 /// operations: bit-identical).
-fn add_blocks(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        fn avx2(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) {
-            add_blocks_in::<crate::simd::Avx>(s, cols, extra, w)
-        }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked just above).
-            return unsafe { avx2(s, cols, extra, w) };
-        }
-    }
-    add_blocks_in::<[f64; LANES]>(s, cols, extra, w)
+fn add_blocks(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) = add_blocks_in
 }
 
 /// [`add_blocks`] in lanes `V`, block by block of [`MOMENT_BLOCK`]; a last partial
@@ -356,109 +345,118 @@ pub fn covariance_factor(s: &Matrix6<f64>) -> (Matrix6<f64>, bool) {
     (d, true)
 }
 
-multiversion! {
-/// `x += L ε` for every particle (`l` lower triangular as rows), then the drift speed
-/// capped at `max_speed` by scaling and `zi`, `w*` reflected above their floors, with
-/// the normals column-major: `eps[c * n + i]` is normal `c` of
-/// particle `i` (`n` particles). Contiguous columns
-/// let the loop run 4-wide (the particle-major layout does not vectorise: each lane
-/// would need a stride-6 gather). This is the filter's path.
-#[allow(clippy::too_many_arguments)]
-pub fn jitter_columns(
-    l: &[[f64; NX]; NX],
-    eps: &[f64],
-    cols: [&mut [f64]; NX],
-    max_speed: f64,
-    zi_floor: f64,
-    ws_floor: f64,
-) {
-    let [x, y, u, v, zi, ws] = cols;
-    let n = x.len();
-    let (y, u, v, zi, ws) = (&mut y[..n], &mut u[..n], &mut v[..n], &mut zi[..n], &mut ws[..n]);
-    let eps = &eps[..NX * n];
-    let (e0, rest) = eps.split_at(n);
-    let (e1, rest) = rest.split_at(n);
-    let (e2, rest) = rest.split_at(n);
-    let (e3, rest) = rest.split_at(n);
-    let (e4, e5) = rest.split_at(n);
-    let max2 = max_speed * max_speed;
-    // One particle; inlined into a fixed loop over four particles (below), which the
-    // compiler packs into 4-wide vectors (the plain loop vectoriser gives up here).
-    let one = |e: [f64; NX], p: [&mut f64; NX]| {
-        let j = |r: usize| {
-            let mut s = 0.0;
-            for c in 0..r + 1 {
-                s += l[r][c] * e[c];
-            }
-            s
-        };
-        let [x, y, u, v, zi, ws] = p;
-        *x += j(0);
-        *y += j(1);
-        let (a, b) = (*u + j(2), *v + j(3));
-        let s2 = a * a + b * b;
-        // Both sides computed, then selected: a branch here blocks the vectoriser.
-        let cap = max_speed / s2.sqrt();
-        let k = if s2 > max2 { cap } else { 1.0 };
-        *u = a * k;
-        *v = b * k;
-        let z = *zi + j(4);
-        let zr = (2.0 * zi_floor - z).max(zi_floor);
-        *zi = if z < zi_floor { zr } else { z };
-        let w = *ws + j(5);
-        let wr = (2.0 * ws_floor - w).max(ws_floor);
-        *ws = if w < ws_floor { wr } else { w };
-    };
-    let n4 = n - n % 4;
-    let (x4, _) = x[..n4].as_chunks_mut::<4>();
-    let (y4, _) = y[..n4].as_chunks_mut::<4>();
-    let (u4, _) = u[..n4].as_chunks_mut::<4>();
-    let (v4, _) = v[..n4].as_chunks_mut::<4>();
-    let (z4, _) = zi[..n4].as_chunks_mut::<4>();
-    let (w4, _) = ws[..n4].as_chunks_mut::<4>();
-    let ec: [&[[f64; 4]]; NX] = [e0, e1, e2, e3, e4, e5].map(|e| e[..n4].as_chunks::<4>().0);
-    for q in 0..n4 / 4 {
-        // `one` for four particles, each step a loop over the four lanes (the form
-        // the compiler packs into vectors); the same operations in the same order.
-        // `0..r + 1`, not `0..=r`: an inclusive range is not unrolled.
-        let e: [[f64; 4]; NX] = std::array::from_fn(|c| ec[c][q]);
-        let mut jr = [[0.0; 4]; NX];
-        for (r, jrow) in jr.iter_mut().enumerate() {
-            for (k, jk) in jrow.iter_mut().enumerate() {
-                let mut s = 0.0;
-                for c in 0..r + 1 {
-                    s += l[r][c] * e[c][k];
-                }
-                *jk = s;
-            }
-        }
-        let (xq, yq, uq, vq, zq, wq) = (
-            &mut x4[q], &mut y4[q], &mut u4[q], &mut v4[q], &mut z4[q], &mut w4[q],
-        );
-        for k in 0..4 {
-            xq[k] += jr[0][k];
-            yq[k] += jr[1][k];
-            let (a, b) = (uq[k] + jr[2][k], vq[k] + jr[3][k]);
-            let s2 = a * a + b * b;
-            let cap = max_speed / s2.sqrt();
-            let f = if s2 > max2 { cap } else { 1.0 };
-            uq[k] = a * f;
-            vq[k] = b * f;
-            let z = zq[k] + jr[4][k];
-            let zr = (2.0 * zi_floor - z).max(zi_floor);
-            zq[k] = if z < zi_floor { zr } else { z };
-            let w = wq[k] + jr[5][k];
-            let wr = (2.0 * ws_floor - w).max(ws_floor);
-            wq[k] = if w < ws_floor { wr } else { w };
-        }
-    }
-    for i in n4..n {
-        one(
-            [e0[i], e1[i], e2[i], e3[i], e4[i], e5[i]],
-            [&mut x[i], &mut y[i], &mut u[i], &mut v[i], &mut zi[i], &mut ws[i]],
-        );
-    }
+/// Limits applied after the jitter: the drift speed is capped at `max_speed_mps` by
+/// scaling, `zi` and `w*` are reflected above their floors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JitterLimits {
+    /// Drift speed cap, m/s.
+    pub max_speed_mps: f64,
+    /// Floor of `zi`, m.
+    pub zi_floor_m: f64,
+    /// Floor of `w*`, m/s.
+    pub wstar_floor_mps: f64,
 }
+
+dispatch_lanes! {
+/// Resampling and regularization in one pass: output particle `m` is source particle
+/// `idx[m]` moved by `L ε_m` (`l` lower triangular, as rows; `eps[c][m]` normal `c` of
+/// output `m`), then `limits` applied. Every column of `dst` and `eps` has
+/// `idx.len()` entries; an index beyond the source is clamped to its last particle.
+///
+/// Explicit four-lane vectors (AVX where the CPU has AVX2; the same bits on either
+/// path), the source particles gathered. Fusing the copy into the jitter saves a
+/// write and a read of the whole set.
+pub fn resample_jitter(
+    l: &[[f64; NX]; NX],
+    eps: [&[f64]; NX],
+    idx: &[u32],
+    src: [&[f64]; NX],
+    dst: [&mut [f64]; NX],
+    limits: JitterLimits,
+) = resample_jitter_in
+}
+
+/// One particle's (or four lanes') jitter and limits: `p + L e`, capped and floored.
+#[inline(always)]
+fn jitter_one<R: Real>(l: &[[R; NX]; NX], e: [R; NX], p: [R; NX], lim: &[R; 5]) -> [R; NX] {
+    let [max_speed, max2, one, zi_floor, ws_floor] = *lim;
+    let j = |r: usize| {
+        // From 0, in the order c = 0..=r (the oracle's order: the same bits).
+        let mut s = R::splat(0.0);
+        for c in 0..r + 1 {
+            s = s.add(l[r][c].mul(e[c]));
+        }
+        s
+    };
+    let x = p[0].add(j(0));
+    let y = p[1].add(j(1));
+    let (a, b) = (p[2].add(j(2)), p[3].add(j(3)));
+    let s2 = a.mul(a).add(b.mul(b));
+    // Both sides computed, then selected (branch-free).
+    let k = s2.select_gt(max2, max_speed.div(s2.sqrt()), one);
+    let z = p[4].add(j(4));
+    let zr = zi_floor.add(zi_floor).sub(z).pick_max(zi_floor);
+    let w = p[5].add(j(5));
+    let wr = ws_floor.add(ws_floor).sub(w).pick_max(ws_floor);
+    [
+        x,
+        y,
+        a.mul(k),
+        b.mul(k),
+        zi_floor.select_gt(z, zr, z),
+        ws_floor.select_gt(w, wr, w),
+    ]
+}
+
+/// [`resample_jitter`] in lanes `V`, the remainder one by one.
+#[inline(always)]
+fn resample_jitter_in<V: F64x4>(
+    l: &[[f64; NX]; NX],
+    eps: [&[f64]; NX],
+    idx: &[u32],
+    src: [&[f64]; NX],
+    dst: [&mut [f64]; NX],
+    limits: JitterLimits,
+) {
+    let n = idx.len();
+    if n == 0 {
+        return;
+    }
+    assert!(
+        src.iter().all(|c| !c.is_empty()),
+        "resample from an empty set"
+    );
+    let lim = [
+        limits.max_speed_mps,
+        limits.max_speed_mps * limits.max_speed_mps,
+        1.0,
+        limits.zi_floor_m,
+        limits.wstar_floor_mps,
+    ];
+    let eps = eps.map(|e| &e[..n]);
+    let (i4, ir) = idx.as_chunks::<4>();
+    let e4 = eps.map(|e| e.as_chunks::<4>().0);
+    let [d0, d1, d2, d3, d4, d5] = dst;
+    let mut d = [d0, d1, d2, d3, d4, d5].map(|d| d[..n].as_chunks_mut::<4>());
+    let lv: [[V; NX]; NX] = l.map(|row| row.map(V::splat));
+    let limv = lim.map(V::splat);
+    for (q, iq) in i4.iter().enumerate() {
+        let e: [V; NX] = std::array::from_fn(|c| V::load(&e4[c][q]));
+        let p: [V; NX] = std::array::from_fn(|k| V::gather(src[k], iq));
+        let out = jitter_one(&lv, e, p, &limv);
+        for (dk, ok) in d.iter_mut().zip(out) {
+            dk.0[q] = ok.to_array();
+        }
+    }
+    let base = n - ir.len();
+    for (r, &i) in ir.iter().enumerate() {
+        let e: [f64; NX] = std::array::from_fn(|c| eps[c][base + r]);
+        let p: [f64; NX] = std::array::from_fn(|k| src[k][(i as usize).min(src[k].len() - 1)]);
+        let out = jitter_one(l, e, p, &lim);
+        for (dk, ok) in d.iter_mut().zip(out) {
+            dk.1[r] = ok;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -468,7 +466,8 @@ mod tests {
     /// `x += L ε` for every particle (`l` lower triangular as rows, `eps` six standard
     /// normals per particle, particle-major), then the drift speed capped at `max_speed`
     /// by scaling and `zi`, `w*` reflected above their floors: the plain particle-major
-    /// statement of what [`jitter_columns`] computes, kept as its test oracle.
+    /// statement of what [`resample_jitter`] computes after the copy, kept as its test
+    /// oracle.
     #[allow(clippy::too_many_arguments)]
     fn jitter_all(
         l: &[[f64; NX]; NX],
@@ -617,7 +616,7 @@ mod tests {
     }
 
     #[test]
-    fn jitter_columns_equals_jitter_all_on_transposed_normals() {
+    fn resample_jitter_equals_copy_then_jitter_all() {
         let n = 37; // not a multiple of the vector width
         let l: [[f64; NX]; NX] = std::array::from_fn(|r| {
             std::array::from_fn(|c| {
@@ -631,15 +630,30 @@ mod tests {
         // Normals large enough that the cap and both floors are hit.
         let e = |c: usize, i: usize| ((c * 7 + i * 13) % 23) as f64 / 3.0 - 3.5;
         let by_particle: Vec<f64> = (0..n * NX).map(|k| e(k % NX, k / NX)).collect();
-        let by_column: Vec<f64> = (0..n * NX).map(|k| e(k / n, k % n)).collect();
-        let init = |k: usize| -> Vec<f64> { (0..n).map(|i| (k + i) as f64 * 0.5).collect() };
-        let mut a: [Vec<f64>; NX] = std::array::from_fn(init);
-        let mut b: [Vec<f64>; NX] = std::array::from_fn(init);
+        let by_column: Vec<Vec<f64>> = (0..NX).map(|c| (0..n).map(|i| e(c, i)).collect()).collect();
+        // A resampling with repeats and skips (non-decreasing, as low-variance gives).
+        let idx: Vec<u32> = (0..n as u32).map(|m| (m / 2) * 2 + (m % 3) / 2).collect();
+        let src: [Vec<f64>; NX] =
+            std::array::from_fn(|k| (0..n).map(|i| (k + i) as f64 * 0.5).collect());
+        let mut a: [Vec<f64>; NX] =
+            std::array::from_fn(|k| idx.iter().map(|&i| src[k][i as usize]).collect());
         let [a0, a1, a2, a3, a4, a5] = &mut a;
         jitter_all(&l, &by_particle, [a0, a1, a2, a3, a4, a5], 6.0, 2.0, 0.5);
+        let limits = JitterLimits {
+            max_speed_mps: 6.0,
+            zi_floor_m: 2.0,
+            wstar_floor_mps: 0.5,
+        };
+        let eps: [&[f64]; NX] = std::array::from_fn(|c| &by_column[c][..]);
+        let srcs: [&[f64]; NX] = std::array::from_fn(|k| &src[k][..]);
+        let mut b: [Vec<f64>; NX] = std::array::from_fn(|_| vec![0.0; n]);
         let [b0, b1, b2, b3, b4, b5] = &mut b;
-        jitter_columns(&l, &by_column, [b0, b1, b2, b3, b4, b5], 6.0, 2.0, 0.5);
+        resample_jitter(&l, eps, &idx, srcs, [b0, b1, b2, b3, b4, b5], limits);
         assert_eq!(a, b);
+        let mut c: [Vec<f64>; NX] = std::array::from_fn(|_| vec![0.0; n]);
+        let [c0, c1, c2, c3, c4, c5] = &mut c;
+        resample_jitter_in::<[f64; 4]>(&l, eps, &idx, srcs, [c0, c1, c2, c3, c4, c5], limits);
+        assert_eq!(a, c);
         assert!(
             a[2].iter()
                 .zip(&a[3])

@@ -51,24 +51,13 @@ pub fn normalise(a: &[f64], s: &[f64], w: &mut [f64]) -> Option<f64> {
     finish(w, m, sum)
 }
 
+dispatch_lanes! {
 /// [`normalise`] with every scale factor 1: likelihood `exp(a[i])`. Returns
 /// `ln Σ exp(a)`, or `None` when no entry is finite (`w` left uniform). Branch-free
 /// loops over explicit four-lane vectors (AVX where the CPU has AVX2: the
 /// auto-vectoriser made two-lane code of them), four partial maxima and sums in a fixed
 /// order: deterministic, and the same bits on either path.
-pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        fn avx2(a: &[f64], w: &mut [f64]) -> Option<f64> {
-            normalise_exp_in::<crate::simd::Avx>(a, w)
-        }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked just above).
-            return unsafe { avx2(a, w) };
-        }
-    }
-    normalise_exp_in::<[f64; 4]>(a, w)
+pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> = normalise_exp_in
 }
 
 /// [`normalise_exp`] in lanes `V`.

@@ -20,6 +20,10 @@ pub trait Real: Copy {
     fn sub(self, o: Self) -> Self;
     /// `self · o`.
     fn mul(self, o: Self) -> Self;
+    /// `self / o`.
+    fn div(self, o: Self) -> Self;
+    /// `√self`.
+    fn sqrt(self) -> Self;
     /// `if self > o { self } else { o }`.
     fn pick_max(self, o: Self) -> Self;
     /// `if self < o { self } else { o }`.
@@ -42,6 +46,9 @@ pub trait F64x4: Real {
     fn load(a: &[f64; 4]) -> Self;
     /// The lanes as an array.
     fn to_array(self) -> [f64; 4];
+    /// `[col[i0], col[i1], col[i2], col[i3]]`, each index first clamped to
+    /// `col.len() − 1` (`col` not empty, shorter than 2³¹).
+    fn gather(col: &[f64], idx: &[u32; 4]) -> Self;
     /// `(l0 + l1) + (l2 + l3)`.
     #[inline(always)]
     fn sum(self) -> f64 {
@@ -66,6 +73,14 @@ impl Real for f64 {
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
         self * o
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        self / o
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
     }
     #[inline(always)]
     fn pick_max(self, o: Self) -> Self {
@@ -103,6 +118,14 @@ impl Real for [f64; 4] {
         std::array::from_fn(|l| self[l] * o[l])
     }
     #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l] / o[l])
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+    #[inline(always)]
     fn pick_max(self, o: Self) -> Self {
         std::array::from_fn(|l| self[l].pick_max(o[l]))
     }
@@ -129,12 +152,17 @@ impl F64x4 for [f64; 4] {
     fn to_array(self) -> [f64; 4] {
         self
     }
+    #[inline(always)]
+    fn gather(col: &[f64], idx: &[u32; 4]) -> Self {
+        let last = col.len() - 1;
+        idx.map(|i| col[(i as usize).min(last)])
+    }
 }
 
 /// An AVX vector of four `f64`.
 ///
 /// Only ever used inside functions compiled with `#[target_feature(enable = "avx2")]`
-/// and entered after `is_x86_feature_detected!("avx2")` (the `multiversion!` pattern
+/// and entered after `is_x86_feature_detected!("avx2")` (the `dispatch_lanes!` macro
 /// of this crate): that is what makes the intrinsics below sound, and lets them
 /// inline.
 #[cfg(target_arch = "x86_64")]
@@ -160,6 +188,14 @@ impl Real for Avx {
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
         Avx(unsafe { std::arch::x86_64::_mm256_mul_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        Avx(unsafe { std::arch::x86_64::_mm256_div_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Avx(unsafe { std::arch::x86_64::_mm256_sqrt_pd(self.0) })
     }
     #[inline(always)]
     fn pick_max(self, o: Self) -> Self {
@@ -201,5 +237,16 @@ impl F64x4 for Avx {
         let mut a = [0.0; 4];
         unsafe { std::arch::x86_64::_mm256_storeu_pd(a.as_mut_ptr(), self.0) };
         a
+    }
+    #[inline(always)]
+    fn gather(col: &[f64], idx: &[u32; 4]) -> Self {
+        use std::arch::x86_64::*;
+        assert!(!col.is_empty() && col.len() <= i32::MAX as usize);
+        // The clamp keeps every lane in bounds of `col` (the gather is unchecked).
+        unsafe {
+            let last = _mm_set1_epi32((col.len() - 1) as i32);
+            let i = _mm_min_epu32(_mm_loadu_si128(idx.as_ptr().cast()), last);
+            Avx(_mm256_i32gather_pd::<8>(col.as_ptr(), i))
+        }
     }
 }

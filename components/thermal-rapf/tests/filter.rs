@@ -347,15 +347,22 @@ fn jitter_covariance_is_h2_s() {
         .map(|_| StandardNormal.sample(&mut rng))
         .collect();
     let offset = [0.0, 0.0, 0.0, 0.0, 1.0e6, 1.0e3];
-    let mut cols: [Vec<f64>; 6] = std::array::from_fn(|k| vec![offset[k]; n]);
+    // Every particle resampled from one source particle at `offset`.
+    let src: [Vec<f64>; 6] = std::array::from_fn(|k| vec![offset[k]; 1]);
+    let idx = vec![0u32; n];
+    let mut cols: [Vec<f64>; 6] = std::array::from_fn(|_| vec![0.0; n]);
     let [c0, c1, c2, c3, c4, c5] = &mut cols;
-    regularize::jitter_columns(
+    regularize::resample_jitter(
         &rows,
-        &eps,
+        std::array::from_fn(|c| &eps[c * n..(c + 1) * n]),
+        &idx,
+        std::array::from_fn(|k| &src[k][..]),
         [c0, c1, c2, c3, c4, c5],
-        f64::INFINITY,
-        0.0,
-        0.0,
+        regularize::JitterLimits {
+            max_speed_mps: f64::INFINITY,
+            zi_floor_m: 0.0,
+            wstar_floor_mps: 0.0,
+        },
     );
     let mut acc = Matrix6::<f64>::zeros();
     // Particle i is row i across the six columns.
