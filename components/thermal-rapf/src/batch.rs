@@ -470,13 +470,19 @@ pub const BLOCK: usize = 256;
 /// The three passes over each block: the vectorisable height and distance terms, the
 /// table lookups (gathers), the vectorisable rest.
 #[inline(always)]
-fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc: &mut Scratch) {
+fn body<const AVX2: bool>(
+    t: &BellTable,
+    c: &Consts,
+    cols: [&[f64]; 4],
+    out: &mut Outputs<'_>,
+    sc: &mut Scratch,
+) {
     let n = out.hpred.len();
     let mut start = 0;
     while start < n {
         let end = (start + BLOCK).min(n);
         let r = start..end;
-        block(
+        block::<AVX2>(
             t,
             c,
             cols.map(|v| &v[r.clone()]),
@@ -495,8 +501,16 @@ fn body(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: &mut Outputs<'_>, sc:
 /// conversions from and to the `f64` columns loops of their own: a loop that mixes the
 /// two widths is vectorised four lanes wide (the `f64` width), half of what AVX holds
 /// in `f32`.
+/// With `AVX2` (only inside a function compiled for AVX2), the table lookups are
+/// vector gathers.
 #[inline(always)]
-fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc: &mut Scratch) {
+fn block<const AVX2: bool>(
+    t: &BellTable,
+    c: &Consts,
+    cols: [&[f64]; 4],
+    out: [&mut [f64]; 3],
+    sc: &mut Scratch,
+) {
     let [hp, r2, wc] = out;
     let n = hp.len();
     let [x, y, zi, ws] = cols.map(|v| &v[..n]);
@@ -532,7 +546,14 @@ fn block(t: &BellTable, c: &Consts, cols: [&[f64]; 4], out: [&mut [f64]; 3], sc:
         frac[i] = e;
     }
     let (g, dg) = (&mut sc.g[..n], &mut sc.dg[..n]);
-    for i in 0..n {
+    let mut start = 0;
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // SAFETY: `AVX2` is set only on the path compiled for AVX2 and entered after
+        // the CPU check (`body_avx2`).
+        start = unsafe { lookup_avx2(t, pos, frac, g, dg) };
+    }
+    for i in start..n {
         let (a, b) = cubic(&t.coef[pos[i] as usize & (LEN - 1)], frac[i]);
         g[i] = a;
         dg[i] = b;
@@ -564,6 +585,66 @@ fn pass3_block<const RING: bool>(c: &Consts, sc: &mut Scratch, n: usize) {
     }
 }
 
+/// The table lookups of a block, eight at a time by AVX2 gathers (the same cubic as
+/// [`cubic`], operation for operation: the same bits); returns how many it did (the
+/// caller does the rest).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn lookup_avx2(
+    t: &BellTable,
+    pos: &[u32],
+    frac: &[f32],
+    g: &mut [f32],
+    dg: &mut [f32],
+) -> usize {
+    use std::arch::x86_64::*;
+    let n = pos.len().min(frac.len()).min(g.len()).min(dg.len());
+    let base: *const f32 = t.coef.as_ptr().cast();
+    // SAFETY: AVX2 (the caller's contract). Loads and stores: `8 (q + 1) ≤ n` for
+    // every slice. Gathers: the index is masked to `LEN − 1`, so `4 index + 3 <
+    // 4 LEN`, the table's length in f32.
+    unsafe {
+        let mask = _mm256_set1_epi32(LEN as i32 - 1);
+        let (inv_step, two, three) = (
+            _mm256_set1_ps(INV_STEP),
+            _mm256_set1_ps(2.0),
+            _mm256_set1_ps(3.0),
+        );
+        for q in 0..n / 8 {
+            let i = _mm256_and_si256(_mm256_loadu_si256(pos.as_ptr().add(8 * q).cast()), mask);
+            let i4 = _mm256_slli_epi32(i, 2);
+            let c0 = _mm256_i32gather_ps::<4>(base, i4);
+            let c1 = _mm256_i32gather_ps::<4>(base.add(1), i4);
+            let c2 = _mm256_i32gather_ps::<4>(base.add(2), i4);
+            let c3 = _mm256_i32gather_ps::<4>(base.add(3), i4);
+            let tt = _mm256_loadu_ps(frac.as_ptr().add(8 * q));
+            // g = c0 + t (c1 + t (c2 + t c3)).
+            let gv = _mm256_add_ps(
+                c0,
+                _mm256_mul_ps(
+                    tt,
+                    _mm256_add_ps(
+                        c1,
+                        _mm256_mul_ps(tt, _mm256_add_ps(c2, _mm256_mul_ps(tt, c3))),
+                    ),
+                ),
+            );
+            // g' = (c1 + t (2 c2 + t (3 c3))) / step.
+            let inner = _mm256_add_ps(
+                _mm256_mul_ps(two, c2),
+                _mm256_mul_ps(tt, _mm256_mul_ps(three, c3)),
+            );
+            let dv = _mm256_mul_ps(_mm256_add_ps(c1, _mm256_mul_ps(tt, inner)), inv_step);
+            _mm256_storeu_ps(g.as_mut_ptr().add(8 * q), gv);
+            _mm256_storeu_ps(dg.as_mut_ptr().add(8 * q), dv);
+        }
+    }
+    n / 8 * 8
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn body_avx2(
@@ -573,7 +654,7 @@ fn body_avx2(
     out: &mut Outputs<'_>,
     sc: &mut Scratch,
 ) {
-    body(t, c, cols, out, sc)
+    body::<true>(t, c, cols, out, sc)
 }
 
 fn consts(a: &Aircraft) -> Consts {
@@ -606,7 +687,7 @@ pub fn reference_batch(
         unsafe { body_avx2(t, &c, cols, &mut out, sc) };
         return;
     }
-    body(t, &c, cols, &mut out, sc)
+    body::<false>(t, &c, cols, &mut out, sc)
 }
 
 /// The portable path of [`reference_batch`] (no run-time dispatch), for the test that
@@ -618,7 +699,7 @@ pub fn reference_batch_portable(
     mut out: Outputs<'_>,
     sc: &mut Scratch,
 ) {
-    body(t, &consts(a), cols, &mut out, sc)
+    body::<false>(t, &consts(a), cols, &mut out, sc)
 }
 
 #[cfg(test)]
