@@ -361,7 +361,8 @@ dispatch_lanes! {
 /// Resampling and regularization in one pass: output particle `m` is source particle
 /// `idx[m]` moved by `L ε_m` (`l` lower triangular, as rows; `eps[c][m]` normal `c` of
 /// output `m`), then `limits` applied. Every column of `dst` and `eps` has
-/// `idx.len()` entries; an index beyond the source is clamped to its last particle.
+/// `idx.len()` entries, every source column the same length (panics otherwise); an
+/// index beyond the source is clamped to its last particle.
 ///
 /// Explicit four-lane vectors (AVX where the CPU has AVX2; the same bits on either
 /// path), the source particles gathered. Fusing the copy into the jitter saves a
@@ -392,8 +393,13 @@ fn jitter_one<R: Real>(l: &[[R; NX]; NX], e: [R; NX], p: [R; NX], lim: &[R; 5]) 
     let y = p[1].add(j(1));
     let (a, b) = (p[2].add(j(2)), p[3].add(j(3)));
     let s2 = a.mul(a).add(b.mul(b));
-    // Both sides computed, then selected (branch-free).
-    let k = s2.select_gt(max2, max_speed.div(s2.sqrt()), one);
+    // The square root and division only where a lane is over the cap (rare; they
+    // are the slowest operations here); `× 1` otherwise, the same bits.
+    let k = if s2.any_gt(max2) {
+        s2.select_gt(max2, max_speed.div(s2.sqrt()), one)
+    } else {
+        one
+    };
     let z = p[4].add(j(4));
     let zr = zi_floor.add(zi_floor).sub(z).pick_max(zi_floor);
     let w = p[5].add(j(5));
@@ -422,10 +428,13 @@ fn resample_jitter_in<V: F64x4>(
     if n == 0 {
         return;
     }
+    // One length for every source column, so one clamp per index covers all.
+    let len = src[0].len();
     assert!(
-        src.iter().all(|c| !c.is_empty()),
-        "resample from an empty set"
+        len > 0 && len <= i32::MAX as usize && src.iter().all(|c| c.len() == len),
+        "resample from an empty or ragged set"
     );
+    let last = (len - 1) as u32;
     let lim = [
         limits.max_speed_mps,
         limits.max_speed_mps * limits.max_speed_mps,
@@ -442,7 +451,9 @@ fn resample_jitter_in<V: F64x4>(
     let limv = lim.map(V::splat);
     for (q, iq) in i4.iter().enumerate() {
         let e: [V; NX] = std::array::from_fn(|c| V::load(&e4[c][q]));
-        let p: [V; NX] = std::array::from_fn(|k| V::gather(src[k], iq));
+        let iq = iq.map(|i| i.min(last));
+        // SAFETY: every index ≤ last < len = every column's length ≤ 2³¹.
+        let p: [V; NX] = std::array::from_fn(|k| unsafe { V::gather(src[k], &iq) });
         let out = jitter_one(&lv, e, p, &limv);
         for (dk, ok) in d.iter_mut().zip(out) {
             dk.0[q] = ok.to_array();
@@ -451,7 +462,7 @@ fn resample_jitter_in<V: F64x4>(
     let base = n - ir.len();
     for (r, &i) in ir.iter().enumerate() {
         let e: [f64; NX] = std::array::from_fn(|c| eps[c][base + r]);
-        let p: [f64; NX] = std::array::from_fn(|k| src[k][(i as usize).min(src[k].len() - 1)]);
+        let p: [f64; NX] = std::array::from_fn(|k| src[k][i.min(last) as usize]);
         let out = jitter_one(l, e, p, &lim);
         for (dk, ok) in d.iter_mut().zip(out) {
             dk.1[r] = ok;

@@ -30,6 +30,8 @@ pub trait Real: Copy {
     fn pick_min(self, o: Self) -> Self;
     /// `if self > o { a } else { b }`.
     fn select_gt(self, o: Self, a: Self, b: Self) -> Self;
+    /// Whether `self > o` in any lane.
+    fn any_gt(self, o: Self) -> bool;
     /// The IEEE bits of `self` plus `add`, shifted left by `shift`, as an `f64` (the
     /// exponent-field trick of `exp`).
     fn bits_add_shl(self, add: u64, shift: u32) -> Self;
@@ -46,9 +48,12 @@ pub trait F64x4: Real {
     fn load(a: &[f64; 4]) -> Self;
     /// The lanes as an array.
     fn to_array(self) -> [f64; 4];
-    /// `[col[i0], col[i1], col[i2], col[i3]]`, each index first clamped to
-    /// `col.len() − 1` (`col` not empty, shorter than 2³¹).
-    fn gather(col: &[f64], idx: &[u32; 4]) -> Self;
+    /// `[col[i0], col[i1], col[i2], col[i3]]`.
+    ///
+    /// # Safety
+    /// Every index is below `col.len()`, and `col.len() ≤ 2³¹` (the portable lanes
+    /// check anyway).
+    unsafe fn gather(col: &[f64], idx: &[u32; 4]) -> Self;
     /// `(l0 + l1) + (l2 + l3)`.
     #[inline(always)]
     fn sum(self) -> f64 {
@@ -95,6 +100,10 @@ impl Real for f64 {
         if self > o { a } else { b }
     }
     #[inline(always)]
+    fn any_gt(self, o: Self) -> bool {
+        self > o
+    }
+    #[inline(always)]
     fn bits_add_shl(self, add: u64, shift: u32) -> Self {
         f64::from_bits(self.to_bits().wrapping_add(add) << shift)
     }
@@ -138,6 +147,10 @@ impl Real for [f64; 4] {
         std::array::from_fn(|l| self[l].select_gt(o[l], a[l], b[l]))
     }
     #[inline(always)]
+    fn any_gt(self, o: Self) -> bool {
+        (self[0] > o[0]) | (self[1] > o[1]) | (self[2] > o[2]) | (self[3] > o[3])
+    }
+    #[inline(always)]
     fn bits_add_shl(self, add: u64, shift: u32) -> Self {
         std::array::from_fn(|l| self[l].bits_add_shl(add, shift))
     }
@@ -153,9 +166,8 @@ impl F64x4 for [f64; 4] {
         self
     }
     #[inline(always)]
-    fn gather(col: &[f64], idx: &[u32; 4]) -> Self {
-        let last = col.len() - 1;
-        idx.map(|i| col[(i as usize).min(last)])
+    unsafe fn gather(col: &[f64], idx: &[u32; 4]) -> Self {
+        idx.map(|i| col[i as usize])
     }
 }
 
@@ -216,6 +228,11 @@ impl Real for Avx {
         }
     }
     #[inline(always)]
+    fn any_gt(self, o: Self) -> bool {
+        use std::arch::x86_64::*;
+        unsafe { _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0)) != 0 }
+    }
+    #[inline(always)]
     fn bits_add_shl(self, add: u64, shift: u32) -> Self {
         use std::arch::x86_64::*;
         unsafe {
@@ -239,13 +256,12 @@ impl F64x4 for Avx {
         a
     }
     #[inline(always)]
-    fn gather(col: &[f64], idx: &[u32; 4]) -> Self {
+    unsafe fn gather(col: &[f64], idx: &[u32; 4]) -> Self {
         use std::arch::x86_64::*;
-        assert!(!col.is_empty() && col.len() <= i32::MAX as usize);
-        // The clamp keeps every lane in bounds of `col` (the gather is unchecked).
+        // In bounds: the caller's contract (indices < len ≤ 2³¹, so they are
+        // non-negative as the signed 32-bit offsets of the gather).
         unsafe {
-            let last = _mm_set1_epi32((col.len() - 1) as i32);
-            let i = _mm_min_epu32(_mm_loadu_si128(idx.as_ptr().cast()), last);
+            let i = _mm_loadu_si128(idx.as_ptr().cast());
             Avx(_mm256_i32gather_pd::<8>(col.as_ptr(), i))
         }
     }
