@@ -280,6 +280,20 @@ fn log_mix(a: f64, b: f64, alpha: f64) -> f64 {
     m + ((la - m).exp() + (lb - m).exp()).ln()
 }
 
+/// A point uniform in the unit disc, by rejection from the square (accepted with
+/// probability π/4): the same law as `√u (cos 2πv, sin 2πv)`, without the square root
+/// and the libm sine and cosine (injection generates ≈ 1–6 % of the particles at
+/// every update).
+fn unit_disc(rng: &mut Pcg64Mcg) -> (f64, f64) {
+    loop {
+        let a = 2.0 * rng.random::<f64>() - 1.0;
+        let b = 2.0 * rng.random::<f64>() - 1.0;
+        if a * a + b * b <= 1.0 {
+            return (a, b);
+        }
+    }
+}
+
 /// Reflects `x` above `lo`.
 fn reflect_above(x: f64, lo: f64) -> f64 {
     if x < lo { (2.0 * lo - x).max(lo) } else { x }
@@ -449,22 +463,18 @@ impl ThermalFilter {
             && (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() <= MAX_SPEED_MPS
     }
 
-    /// Draws a new particle around the aircraft into slot `i` of `p`.
+    /// Draws a new particle around the aircraft into slot `i` of `p`: the centre
+    /// uniform in the disc of the generation radius, the drift uniform in the disc of
+    /// the speed cap, `zi` and `w*` from their priors.
     fn generate(&mut self, i: usize, ax: f64, ay: f64) {
-        let (r, (s, c)) = (
-            self.generation_radius_m * self.rng.random::<f64>().sqrt(),
-            (std::f64::consts::TAU * self.rng.random::<f64>()).sin_cos(),
-        );
-        let (rd, (sd, cd)) = (
-            MAX_DRIFT_SPEED_MPS * self.rng.random::<f64>().sqrt(),
-            (std::f64::consts::TAU * self.rng.random::<f64>()).sin_cos(),
-        );
+        let (dx, dy) = unit_disc(&mut self.rng);
+        let (du, dv) = unit_disc(&mut self.rng);
         let zi: f64 = self.zi_prior.sample(&mut self.rng);
         let ws: f64 = self.wstar_prior.sample(&mut self.rng);
-        self.p.x[i] = ax + r * c;
-        self.p.y[i] = ay + r * s;
-        self.p.u[i] = rd * cd;
-        self.p.v[i] = rd * sd;
+        self.p.x[i] = ax + self.generation_radius_m * dx;
+        self.p.y[i] = ay + self.generation_radius_m * dy;
+        self.p.u[i] = MAX_DRIFT_SPEED_MPS * du;
+        self.p.v[i] = MAX_DRIFT_SPEED_MPS * dv;
         self.p.zi[i] = reflect_above(zi, ZI_FLOOR_M);
         self.p.ws[i] = reflect_above(ws, WSTAR_FLOOR_MPS);
     }
