@@ -657,6 +657,18 @@ fn body_avx2(
     body::<true>(t, c, cols, out, sc)
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2")]
+fn body_avx512(
+    t: &BellTable,
+    c: &Consts,
+    cols: [&[f64]; 4],
+    out: &mut Outputs<'_>,
+    sc: &mut Scratch,
+) {
+    body::<true>(t, c, cols, out, sc)
+}
+
 fn consts(a: &Aircraft) -> Consts {
     Consts {
         x_m: a.x_m,
@@ -681,6 +693,12 @@ pub fn reference_batch(
     sc: &mut Scratch,
 ) {
     let c = consts(a);
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: AVX-512F (and with it AVX2) is available (checked just above).
+        unsafe { body_avx512(t, &c, cols, &mut out, sc) };
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: AVX2 is available (checked just above).

@@ -228,6 +228,101 @@ fn fill_blocks_avx2(g: &mut Gauss, out: &mut [f64]) {
     }
 }
 
+/// [`fill_blocks`] with AVX-512 intrinsics: the eight lanes as one vector per state
+/// word (native 64-bit rotates), the fast pass sixteen draws at a time. The same
+/// integer and IEEE operations in the same order as the portable body, so the output
+/// is bit-identical (a test checks it).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2")]
+fn fill_blocks_avx512(g: &mut Gauss, out: &mut [f64]) {
+    use std::arch::x86_64::*;
+    let mut words = [0u64; BLOCK_WORDS];
+    let mut slow = [0u16; BLOCK];
+    // SAFETY: AVX-512F is enabled for this function (the caller checked the CPU);
+    // every load and store below is in bounds of the array or slice it names
+    // (`LANES (k + 1) ≤ BLOCK_WORDS`, `16 (q + 1) ≤ chunk.len()`, gather indices masked
+    // below LAYERS = the tables' length).
+    unsafe {
+        let mut st = [_mm512_setzero_si512(); 4];
+        for (w, v) in st.iter_mut().enumerate() {
+            *v = _mm512_loadu_si512(g.s[w].as_ptr().cast());
+        }
+        let layer_mask = _mm512_set1_epi32(LAYERS as i32 - 1);
+        let sign_mask = _mm512_set1_epi64(i64::MIN);
+        for chunk in out.chunks_mut(BLOCK) {
+            let n_steps = chunk.len().div_ceil(2 * LANES);
+            for k in 0..n_steps {
+                let [s0, s1, s2, s3] = st;
+                let r = _mm512_add_epi64(_mm512_rol_epi64::<23>(_mm512_add_epi64(s0, s3)), s0);
+                _mm512_storeu_si512(words.as_mut_ptr().add(LANES * k).cast(), r);
+                let t = _mm512_slli_epi64::<17>(s1);
+                let s2 = _mm512_xor_si512(s2, s0);
+                let s3 = _mm512_xor_si512(s3, s1);
+                let s1 = _mm512_xor_si512(s1, s2);
+                let s0 = _mm512_xor_si512(s0, s3);
+                let s2 = _mm512_xor_si512(s2, t);
+                let s3 = _mm512_rol_epi64::<45>(s3);
+                st = [s0, s1, s2, s3];
+            }
+            let mut n_slow = 0usize;
+            let groups = chunk.len() / 16;
+            for q in 0..groups {
+                // Sixteen 32-bit draws, in the portable body's order (low half first).
+                let bits = _mm512_loadu_si512(words.as_ptr().add(8 * q).cast());
+                let i = _mm512_and_si512(bits, layer_mask);
+                let u = _mm512_srli_epi32::<{ 32 - ABSCISSA_BITS }>(bits);
+                let k = _mm512_i32gather_epi32::<4>(i, g.k.as_ptr().cast());
+                // Both below 2²³: the signed compare is the unsigned one.
+                let fast: u16 = _mm512_cmpgt_epi32_mask(k, u);
+                for h in 0..2 {
+                    let (ih, uh, bh) = if h == 0 {
+                        (
+                            _mm512_castsi512_si256(i),
+                            _mm512_castsi512_si256(u),
+                            _mm512_castsi512_si256(bits),
+                        )
+                    } else {
+                        (
+                            _mm512_extracti64x4_epi64::<1>(i),
+                            _mm512_extracti64x4_epi64::<1>(u),
+                            _mm512_extracti64x4_epi64::<1>(bits),
+                        )
+                    };
+                    let xs = _mm512_i32gather_pd::<8>(ih, g.xs.as_ptr());
+                    let z = _mm512_mul_pd(_mm512_cvtepi32_pd(uh), xs);
+                    // Bit 8 (the sign) to bit 63.
+                    let sign = _mm512_and_si512(
+                        _mm512_slli_epi64::<55>(_mm512_cvtepu32_epi64(bh)),
+                        sign_mask,
+                    );
+                    // (Integer xor: `_mm512_xor_pd` is AVX-512DQ.)
+                    let z = _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(z), sign));
+                    _mm512_storeu_pd(chunk.as_mut_ptr().add(16 * q + 8 * h), z);
+                }
+                let mut m = !fast as u32 & 0xFFFF;
+                while m != 0 {
+                    slow[n_slow] = (16 * q) as u16 + m.trailing_zeros() as u16;
+                    n_slow += 1;
+                    m &= m - 1;
+                }
+            }
+            for j in 16 * groups..chunk.len() {
+                let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
+                let (z, fast) = g.fast(bits);
+                chunk[j] = z;
+                if !fast {
+                    slow[n_slow] = j as u16;
+                    n_slow += 1;
+                }
+            }
+            g.fix_up(chunk, &words, &slow[..n_slow]);
+        }
+        for (w, v) in st.iter().enumerate() {
+            _mm512_storeu_si512(g.s[w].as_mut_ptr().cast(), *v);
+        }
+    }
+}
+
 impl Gauss {
     /// Eight lanes expanded from `seeds` (SplitMix64; distinct seeds give independent
     /// streams) and a slow-path stream.
@@ -314,9 +409,15 @@ impl Gauss {
         }
     }
 
-    /// Fills `out` with independent standard normals (AVX2 when the CPU has it, with
-    /// identical output).
+    /// Fills `out` with independent standard normals (AVX-512 or AVX2 when the CPU has
+    /// it, with identical output).
     pub fn fill(&mut self, out: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: AVX-512F and AVX2 are available (checked just above).
+            unsafe { fill_blocks_avx512(self, out) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: AVX2 is available (checked just above).
@@ -400,12 +501,25 @@ mod tests {
             let sd = (p * (1.0 - p) / nf).sqrt();
             assert!((got - p).abs() < 5.0 * sd, "P(|z| > {t}) = {got} vs {p}");
         }
-        // The AVX2 and portable bodies give the same bits (odd length: remainders).
+        // The dispatched (AVX-512 or AVX2), AVX2 and portable bodies give the same
+        // bits (odd length: remainders), block after block.
         let mut a = vec![0.0; 5003];
         let mut b = vec![0.0; 5003];
-        Gauss::new([5, 6, 7, 8]).fill(&mut a);
-        Gauss::new([5, 6, 7, 8]).fill_portable(&mut b);
-        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        let mut ga = Gauss::new([5, 6, 7, 8]);
+        let mut gb = Gauss::new([5, 6, 7, 8]);
+        for _ in 0..3 {
+            ga.fill(&mut a);
+            gb.fill_portable(&mut b);
+            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            let mut c = vec![0.0; 5003];
+            // SAFETY: AVX2 is available (checked just above).
+            unsafe { fill_blocks_avx2(&mut Gauss::new([5, 6, 7, 8]), &mut c) };
+            Gauss::new([5, 6, 7, 8]).fill_portable(&mut b);
+            assert!(c.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
         // Same seeds, same sequence.
         let mut a = vec![0.0; 1001];
         let mut b = vec![0.0; 1001];

@@ -49,6 +49,36 @@ macro_rules! dispatch_lanes {
     };
 }
 
+/// [`dispatch_lanes!`] for element-wise kernels generic over [`simd::Wide`]: AVX-512
+/// lanes ([`simd::Avx512`]) where the CPU has AVX-512F, else as `dispatch_lanes!`.
+/// Every width gives the same bits (no reduction across lanes).
+macro_rules! dispatch_wide {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $(-> $ret:ty)? = $generic:ident) => {
+        $(#[$m])* $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx2")]
+                fn avx512($($arg: $ty),*) $(-> $ret)? {
+                    $generic::<crate::simd::Avx512>($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    $generic::<crate::simd::Avx>($($arg),*)
+                }
+                if std::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: AVX-512F and AVX2 are available (checked just above).
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::is_x86_feature_detected!("avx2") {
+                    // SAFETY: AVX2 is available (checked just above).
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $generic::<[f64; 4]>($($arg),*)
+        }
+    };
+}
+
 pub mod batch;
 pub mod bench;
 pub mod fastmath;

@@ -12,7 +12,7 @@
 
 use nalgebra::{Matrix6, Vector6};
 
-use crate::simd::{F64x4, Real};
+use crate::simd::{F64x4, Real, Wide};
 
 /// Number of states `nx`.
 pub const NX: usize = 6;
@@ -223,20 +223,28 @@ fn add_block<V: F64x4>(s: &mut MomentSums, x: [&Lanes; NX], e: [&Lanes; 3], w: &
     let mb: [f64; NX] = std::array::from_fn(|k| ax[k].sum() * inv);
     // Pass 2: the centred columns, then row by row (the row index a constant, so its
     // accumulators stay in registers) `Σ w d_a d_b`, b ≥ a.
-    let mut d: [Lanes; NX] = [[[0.0; LANES]; Q]; NX];
+    // Written once, element by element, without zeroing it first (a memset per
+    // block, ≈ 1 % of a 10 000-particle update; `array::from_fn` would hide the
+    // vector operations in closures the AVX code cannot inline).
+    let mut d = std::mem::MaybeUninit::<[Lanes; NX]>::uninit();
+    let dp = d.as_mut_ptr().cast::<[f64; LANES]>();
     for k in 0..NX {
         let m = V::splat(mb[k]);
-        for q in 0..Q {
-            d[k][q] = V::load(&x[k][q]).sub(m).to_array();
+        for (q, xq) in x[k].iter().enumerate() {
+            // SAFETY: `k Q + q < NX Q`, the number of `[f64; LANES]` in `d`.
+            unsafe { dp.add(k * Q + q).write(V::load(xq).sub(m).to_array()) };
         }
     }
+    // SAFETY: every one of the NX Q entries was written just above. (A reference: a
+    // move would copy the block.)
+    let d = unsafe { d.assume_init_ref() };
     let m2b = [
-        m2_row::<V, 0>(w, &d),
-        m2_row::<V, 1>(w, &d),
-        m2_row::<V, 2>(w, &d),
-        m2_row::<V, 3>(w, &d),
-        m2_row::<V, 4>(w, &d),
-        m2_row::<V, 5>(w, &d),
+        m2_row::<V, 0>(w, d),
+        m2_row::<V, 1>(w, d),
+        m2_row::<V, 2>(w, d),
+        m2_row::<V, 3>(w, d),
+        m2_row::<V, 4>(w, d),
+        m2_row::<V, 5>(w, d),
     ];
     // Combine with what came before (Chan et al.).
     if s.w > 0.0 {
@@ -357,15 +365,15 @@ pub struct JitterLimits {
     pub wstar_floor_mps: f64,
 }
 
-dispatch_lanes! {
+dispatch_wide! {
 /// Resampling and regularization in one pass: output particle `m` is source particle
 /// `idx[m]` moved by `L ε_m` (`l` lower triangular, as rows; `eps[c][m]` normal `c` of
 /// output `m`), then `limits` applied. Every column of `dst` and `eps` has
 /// `idx.len()` entries, every source column the same length (panics otherwise); an
 /// index beyond the source is clamped to its last particle.
 ///
-/// Explicit four-lane vectors (AVX where the CPU has AVX2; the same bits on either
-/// path), the source particles gathered. Fusing the copy into the jitter saves a
+/// Explicit vectors (eight lanes with AVX-512, four with AVX2 or portable; the same
+/// bits on every path), the source particles gathered. Fusing the copy into the jitter saves a
 /// write and a read of the whole set.
 pub fn resample_jitter(
     l: &[[f64; NX]; NX],
@@ -416,7 +424,7 @@ fn jitter_one<R: Real>(l: &[[R; NX]; NX], e: [R; NX], p: [R; NX], lim: &[R; 5]) 
 
 /// [`resample_jitter`] in lanes `V`, the remainder one by one.
 #[inline(always)]
-fn resample_jitter_in<V: F64x4>(
+fn resample_jitter_in<V: Wide>(
     l: &[[f64; NX]; NX],
     eps: [&[f64]; NX],
     idx: &[u32],
@@ -443,29 +451,32 @@ fn resample_jitter_in<V: F64x4>(
         limits.wstar_floor_mps,
     ];
     let eps = eps.map(|e| &e[..n]);
-    let (i4, ir) = idx.as_chunks::<4>();
-    let e4 = eps.map(|e| e.as_chunks::<4>().0);
     let [d0, d1, d2, d3, d4, d5] = dst;
-    let mut d = [d0, d1, d2, d3, d4, d5].map(|d| d[..n].as_chunks_mut::<4>());
+    let mut dst = [d0, d1, d2, d3, d4, d5].map(|d| &mut d[..n]);
     let lv: [[V; NX]; NX] = l.map(|row| row.map(V::splat));
     let limv = lim.map(V::splat);
-    for (q, iq) in i4.iter().enumerate() {
-        let e: [V; NX] = std::array::from_fn(|c| V::load(&e4[c][q]));
-        let iq = iq.map(|i| i.min(last));
-        // SAFETY: every index ≤ last < len = every column's length ≤ 2³¹.
-        let p: [V; NX] = std::array::from_fn(|k| unsafe { V::gather(src[k], &iq) });
+    let mut clamped = [0u32; 8];
+    let full = n - n % V::N;
+    for m in (0..full).step_by(V::N) {
+        for (c, &i) in clamped.iter_mut().zip(&idx[m..m + V::N]) {
+            *c = i.min(last);
+        }
+        let e: [V; NX] = std::array::from_fn(|c| V::load_from(&eps[c][m..]));
+        // SAFETY: every index ≤ last < len = every column's length ≤ 2³¹, and
+        // `clamped` holds 8 ≥ N of them.
+        let p: [V; NX] = std::array::from_fn(|k| unsafe { V::gather_from(src[k], &clamped) });
         let out = jitter_one(&lv, e, p, &limv);
-        for (dk, ok) in d.iter_mut().zip(out) {
-            dk.0[q] = ok.to_array();
+        for (dk, ok) in dst.iter_mut().zip(out) {
+            ok.store_to(&mut dk[m..]);
         }
     }
-    let base = n - ir.len();
-    for (r, &i) in ir.iter().enumerate() {
-        let e: [f64; NX] = std::array::from_fn(|c| eps[c][base + r]);
-        let p: [f64; NX] = std::array::from_fn(|k| src[k][i.min(last) as usize]);
+    for m in full..n {
+        let i = idx[m].min(last) as usize;
+        let e: [f64; NX] = std::array::from_fn(|c| eps[c][m]);
+        let p: [f64; NX] = std::array::from_fn(|k| src[k][i]);
         let out = jitter_one(l, e, p, &lim);
-        for (dk, ok) in d.iter_mut().zip(out) {
-            dk.1[r] = ok;
+        for (dk, ok) in dst.iter_mut().zip(out) {
+            dk[m] = ok;
         }
     }
 }

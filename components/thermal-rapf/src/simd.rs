@@ -62,6 +62,39 @@ pub trait F64x4: Real {
     }
 }
 
+/// `N` lanes for element-wise kernels (no reduction across particles), so any width
+/// gives the same bits: 4 (portable, AVX) or 8 (AVX-512).
+pub trait Wide: Real {
+    /// Lanes.
+    const N: usize;
+    /// The first `N` entries of `s` (`s.len() ≥ N`).
+    fn load_from(s: &[f64]) -> Self;
+    /// Into the first `N` entries of `s` (`s.len() ≥ N`).
+    fn store_to(self, s: &mut [f64]);
+    /// `col[idx[l]]` for the first `N` indices.
+    ///
+    /// # Safety
+    /// `idx.len() ≥ N`, every index below `col.len()`, and `col.len() ≤ 2³¹`.
+    unsafe fn gather_from(col: &[f64], idx: &[u32]) -> Self;
+}
+
+impl<V: F64x4> Wide for V {
+    const N: usize = 4;
+    #[inline(always)]
+    fn load_from(s: &[f64]) -> Self {
+        V::load(s[..4].try_into().expect("four lanes"))
+    }
+    #[inline(always)]
+    fn store_to(self, s: &mut [f64]) {
+        s[..4].copy_from_slice(&self.to_array());
+    }
+    #[inline(always)]
+    unsafe fn gather_from(col: &[f64], idx: &[u32]) -> Self {
+        // SAFETY: the caller's contract is `gather`'s.
+        unsafe { V::gather(col, idx[..4].try_into().expect("four lanes")) }
+    }
+}
+
 impl Real for f64 {
     #[inline(always)]
     fn splat(x: f64) -> Self {
@@ -263,6 +296,102 @@ impl F64x4 for Avx {
         unsafe {
             let i = _mm_loadu_si128(idx.as_ptr().cast());
             Avx(_mm256_i32gather_pd::<8>(col.as_ptr(), i))
+        }
+    }
+}
+
+/// An AVX-512 vector of eight `f64`, under the same rule as [`Avx`]: only used inside
+/// functions compiled with `#[target_feature(enable = "avx512f")]` and entered after
+/// `is_x86_feature_detected!("avx512f")`. Element-wise kernels only ([`Wide`]): the
+/// reductions keep the four-lane order, so every CPU gives the same bits.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub struct Avx512(std::arch::x86_64::__m512d);
+
+// SAFETY (every `unsafe` block below): AVX-512F is available wherever `Avx512` is
+// used (see the type's docs); loads and stores go through slices of ≥ 8 `f64`
+// (checked).
+#[cfg(target_arch = "x86_64")]
+impl Real for Avx512 {
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Avx512(unsafe { std::arch::x86_64::_mm512_set1_pd(x) })
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        Avx512(unsafe { std::arch::x86_64::_mm512_add_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        Avx512(unsafe { std::arch::x86_64::_mm512_sub_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        Avx512(unsafe { std::arch::x86_64::_mm512_mul_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        Avx512(unsafe { std::arch::x86_64::_mm512_div_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Avx512(unsafe { std::arch::x86_64::_mm512_sqrt_pd(self.0) })
+    }
+    #[inline(always)]
+    fn pick_max(self, o: Self) -> Self {
+        // `vmaxpd a, b`: a if a > b, else b (also when either is NaN), as `maxpd`.
+        Avx512(unsafe { std::arch::x86_64::_mm512_max_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn pick_min(self, o: Self) -> Self {
+        Avx512(unsafe { std::arch::x86_64::_mm512_min_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn select_gt(self, o: Self, a: Self, b: Self) -> Self {
+        use std::arch::x86_64::*;
+        unsafe {
+            let m = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(self.0, o.0);
+            Avx512(_mm512_mask_blend_pd(m, b.0, a.0))
+        }
+    }
+    #[inline(always)]
+    fn any_gt(self, o: Self) -> bool {
+        use std::arch::x86_64::*;
+        unsafe { _mm512_cmp_pd_mask::<_CMP_GT_OQ>(self.0, o.0) != 0 }
+    }
+    #[inline(always)]
+    fn bits_add_shl(self, add: u64, shift: u32) -> Self {
+        use std::arch::x86_64::*;
+        unsafe {
+            let b = _mm512_add_epi64(_mm512_castpd_si512(self.0), _mm512_set1_epi64(add as i64));
+            let s = _mm_cvtsi32_si128(shift as i32);
+            Avx512(_mm512_castsi512_pd(_mm512_sll_epi64(b, s)))
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Wide for Avx512 {
+    const N: usize = 8;
+    #[inline(always)]
+    fn load_from(s: &[f64]) -> Self {
+        let s = &s[..8];
+        Avx512(unsafe { std::arch::x86_64::_mm512_loadu_pd(s.as_ptr()) })
+    }
+    #[inline(always)]
+    fn store_to(self, s: &mut [f64]) {
+        let s = &mut s[..8];
+        unsafe { std::arch::x86_64::_mm512_storeu_pd(s.as_mut_ptr(), self.0) }
+    }
+    #[inline(always)]
+    unsafe fn gather_from(col: &[f64], idx: &[u32]) -> Self {
+        use std::arch::x86_64::*;
+        let idx = &idx[..8];
+        // In bounds: the caller's contract (indices < len ≤ 2³¹, non-negative as the
+        // signed 32-bit offsets of the gather).
+        unsafe {
+            let i = _mm256_loadu_si256(idx.as_ptr().cast());
+            Avx512(_mm512_i32gather_pd::<8>(i, col.as_ptr()))
         }
     }
 }
