@@ -27,9 +27,11 @@
 //!   selected, like every other piece: the loop has no data-dependent branch.
 //! - **`∛ζ = ∛h · zi^(−1/3)`**: `∛h` once per update, `zi^(−1/3)` by a
 //!   division-free Newton iteration ([`inv_cbrt`]).
-//! - **Vectorised**: the loop bodies are branch-free straight-line IEEE arithmetic, so
-//!   the compiler vectorises them; on x86-64 with AVX2 (detected at run time) the same
-//!   bodies are compiled for 8 lanes. IEEE operations are exactly rounded and no fused
+//! - **Vectorised**: the loop bodies are branch-free straight-line IEEE arithmetic in
+//!   pure `f32` loops (a loop mixing `f64` and `f32` is vectorised at the `f64`
+//!   width), so the compiler vectorises them; on x86-64 the same bodies are compiled
+//!   for AVX-512 (16 lanes) or AVX2 (8 lanes), chosen at run time, and the table
+//!   lookups are vector gathers. IEEE operations are exactly rounded and no fused
 //!   multiply-add is used (Rust never contracts), so every path gives bit-identical
 //!   results: determinism does not depend on the CPU.
 //!

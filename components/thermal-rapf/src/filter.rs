@@ -56,7 +56,9 @@
 //! 6. RPF/RAPF: **regularize** with `h = G · hopt` and the Cholesky factor of the
 //!    covariance of step 4 ([`crate::regularize`]), fused with the drift noise (step
 //!    2, [`crate::regularize::fused_factor`]); drift speed, `zi`, `w*` are then kept in
-//!    range as in step 2. The normals come in bulk from [`crate::gauss`].
+//!    range as in step 2. The normals come in bulk from [`crate::gauss`]. Steps 5 and 6
+//!    are one pass ([`crate::regularize::resample_jitter`]: each copy is gathered from
+//!    the weighted set and jittered on the way).
 //! 7. APF/RAPF: **inject**: each particle is replaced by a newly generated one with
 //!    probability `max(0, 1 − w_fast / w_slow)` (independently; drawn as geometric gaps
 //!    between replaced particles, the same law at `N p + 1` draws), where `w_slow`, `w_fast` are the

@@ -7,9 +7,9 @@
 //! third of the update if it is serial. `rand_distr::StandardNormal` spends one `u64`
 //! of one PCG-64 stream per normal (a serial 128-bit multiply, ≈ 1.1 ns) and branches
 //! on the layer test and the sign. Here (a) the eight lanes step together with
-//! shifts, xors and adds only, which the compiler turns into two 4-wide AVX2 vectors
-//! per state word (`#[target_feature]`, run-time dispatch; plain integer arithmetic, so
-//! both builds give identical bits); (b) each 32-bit half of a `u64` is one ziggurat
+//! shifts, xors and adds only: one AVX-512 vector or two AVX2 vectors per state word
+//! (intrinsics, chosen at run time; plain integer arithmetic, so every path gives
+//! identical bits, tested); (b) each 32-bit half of a `u64` is one ziggurat
 //! draw (8 bits layer, 1 bit sign, 23 bits abscissa: steps of ≤ 2⁻²³ · 3.9 within a
 //! layer, far below anything the filter resolves), taken branch-free; (c) the rare
 //! slow draws (≈ 0.6 % with 256 layers: wedge or tail) are only *listed* in the fast

@@ -16,11 +16,11 @@
 //! - [`resample`]: normalisation of the weights and low-variance resampling;
 //! - [`regularize`]: weighted covariance, its Cholesky factor (with fallback) and the
 //!   kernel bandwidth `h = G · hopt`;
-//! - [`simd`]: four `f64` lanes, portable or AVX, for kernels the auto-vectoriser
-//!   handles badly;
+//! - [`simd`]: `f64` lanes (portable, AVX, AVX-512) for the kernels the
+//!   auto-vectoriser handles badly, the same bits on every CPU;
 //! - [`synthetic`]: a fixed synthetic measurement stream (aircraft on random passes or
 //!   a circle through a known Allen thermal) shared by the benchmark and the tests;
-//! - [`bench`]: the update-time benchmark behind `updraft bench filter`.
+//! - [`bench`](mod@bench): the update-time benchmark behind `updraft bench filter`.
 //!
 //! Particles are stored as a struct of arrays; every buffer is allocated in
 //! [`ThermalFilter::new`], an update allocates nothing (tested with a counting global

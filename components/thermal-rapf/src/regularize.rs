@@ -49,7 +49,7 @@ fn lanes_sum(acc: [f64; LANES]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
-/// `Σ xᵢ`, in [`LANES`] partial sums (a fixed order: deterministic).
+/// `Σ xᵢ`, in four partial sums (a fixed order: deterministic).
 #[inline(always)]
 pub fn sum(x: &[f64]) -> f64 {
     let mut acc = [0.0; LANES];

@@ -1,8 +1,10 @@
-//! `f64` lanes written once for three back ends: a scalar, a plain array of four
-//! (portable) and an AVX vector of four (x86-64). A kernel generic over [`Real`] (or
-//! [`F64x4`]) compiles to explicit vector instructions where the compiler's
-//! auto-vectoriser would shuffle (reductions into many accumulators, e.g. the 21
-//! products of a covariance) or settle for two-lane `xmm` code.
+//! `f64` lanes written once for several back ends: a scalar, a plain array of four
+//! (portable), an AVX vector of four and an AVX-512 vector of eight (x86-64). A kernel
+//! generic over [`Real`] ([`F64x4`] for reductions, [`Wide`] for element-wise work)
+//! compiles to explicit vector instructions where the compiler's auto-vectoriser would
+//! shuffle (reductions into many accumulators, e.g. the 21 products of a covariance)
+//! or settle for two-lane `xmm` code. Reductions keep four lanes on every back end, so
+//! their summation order, and hence their bits, do not depend on the CPU.
 //!
 //! Every back end does the same IEEE operations per lane (add, subtract, multiply; no
 //! fused multiply-add), the comparisons have the semantics of the x86 instructions
