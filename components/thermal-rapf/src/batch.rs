@@ -845,6 +845,20 @@ mod tests {
                     assert_eq!(out[k][i].to_bits(), out2[k][i].to_bits(), "paths differ");
                 }
             }
+            // The AVX2 path explicitly (the dispatch takes AVX-512 where there is one).
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx2") {
+                let mut out3 = out.clone();
+                let [q0, q1, q2] = &mut out3;
+                let mut o = Outputs {
+                    hpred: q0,
+                    r2: q1,
+                    wc: q2,
+                };
+                // SAFETY: AVX2 is available (checked just above).
+                unsafe { body_avx2(t, &consts(&a), c, &mut o, &mut sc) };
+                assert_eq!(out3, out2, "AVX2 path differs");
+            }
             for i in 0..n {
                 let (h, r2, wc) = particle_observation(
                     UpdraftModel::AllenReference,

@@ -676,6 +676,26 @@ mod tests {
         let [c0, c1, c2, c3, c4, c5] = &mut c;
         resample_jitter_in::<[f64; 4]>(&l, eps, &idx, srcs, [c0, c1, c2, c3, c4, c5], limits);
         assert_eq!(a, c);
+        // The AVX2 lanes explicitly (the dispatch takes AVX-512 where there is one).
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            fn avx2(
+                l: &[[f64; NX]; NX],
+                eps: [&[f64]; NX],
+                idx: &[u32],
+                src: [&[f64]; NX],
+                dst: [&mut [f64]; NX],
+                limits: JitterLimits,
+            ) {
+                resample_jitter_in::<crate::simd::Avx>(l, eps, idx, src, dst, limits)
+            }
+            let mut c: [Vec<f64>; NX] = std::array::from_fn(|_| vec![0.0; n]);
+            let [c0, c1, c2, c3, c4, c5] = &mut c;
+            // SAFETY: AVX2 is available (checked just above).
+            unsafe { avx2(&l, eps, &idx, srcs, [c0, c1, c2, c3, c4, c5], limits) };
+            assert_eq!(a, c);
+        }
         assert!(
             a[2].iter()
                 .zip(&a[3])
