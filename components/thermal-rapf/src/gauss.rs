@@ -108,18 +108,20 @@ fn fill_blocks(g: &mut Gauss, out: &mut [f64]) {
     let mut slow = [0u16; BLOCK];
     for chunk in out.chunks_mut(BLOCK) {
         steps(&mut s, &mut words, chunk.len().div_ceil(2 * LANES));
-        let mut n_slow = 0usize;
-        for (j, o) in chunk.iter_mut().enumerate() {
-            let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
-            let (z, fast) = g.fast(bits);
-            *o = z;
-            // Branch-free append: always written, kept only if slow (n_slow ≤ j).
-            slow[n_slow & (BLOCK - 1)] = j as u16;
-            n_slow += usize::from(!fast);
-        }
-        g.fix_up(chunk, &words, &slow[..n_slow]);
+        g.finish_block(chunk, &words, &mut slow, 0, 0);
     }
     g.s = s;
+}
+
+/// Appends to `slow` (from `*n_slow`) the draws `base + b` for every bit `b` set in
+/// `mask` (the vector paths' slow draws, in increasing order).
+#[inline(always)]
+fn list_slow(slow: &mut [u16; BLOCK], n_slow: &mut usize, base: usize, mut mask: u32) {
+    while mask != 0 {
+        slow[*n_slow & (BLOCK - 1)] = (base + mask.trailing_zeros() as usize) as u16;
+        *n_slow += 1;
+        mask &= mask - 1;
+    }
 }
 
 /// [`fill_blocks`] with AVX2 intrinsics: the eight lanes as two 4-wide vectors per
@@ -202,23 +204,9 @@ fn fill_blocks_avx2(g: &mut Gauss, out: &mut [f64]) {
                     let z = _mm256_xor_pd(z, _mm256_castsi256_pd(sign));
                     _mm256_storeu_pd(chunk.as_mut_ptr().add(8 * q + 4 * h), z);
                 }
-                let mut m = !fast as u32 & 0xFF;
-                while m != 0 {
-                    slow[n_slow] = (8 * q) as u16 + m.trailing_zeros() as u16;
-                    n_slow += 1;
-                    m &= m - 1;
-                }
+                list_slow(&mut slow, &mut n_slow, 8 * q, !fast as u32 & 0xFF);
             }
-            for j in 8 * groups..chunk.len() {
-                let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
-                let (z, fast) = g.fast(bits);
-                chunk[j] = z;
-                if !fast {
-                    slow[n_slow] = j as u16;
-                    n_slow += 1;
-                }
-            }
-            g.fix_up(chunk, &words, &slow[..n_slow]);
+            g.finish_block(chunk, &words, &mut slow, n_slow, 8 * groups);
         }
         for (h, sh) in st.iter().enumerate() {
             for (w, v) in sh.iter().enumerate() {
@@ -299,23 +287,9 @@ fn fill_blocks_avx512(g: &mut Gauss, out: &mut [f64]) {
                     let z = _mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(z), sign));
                     _mm512_storeu_pd(chunk.as_mut_ptr().add(16 * q + 8 * h), z);
                 }
-                let mut m = !fast as u32 & 0xFFFF;
-                while m != 0 {
-                    slow[n_slow] = (16 * q) as u16 + m.trailing_zeros() as u16;
-                    n_slow += 1;
-                    m &= m - 1;
-                }
+                list_slow(&mut slow, &mut n_slow, 16 * q, u32::from(!fast));
             }
-            for j in 16 * groups..chunk.len() {
-                let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
-                let (z, fast) = g.fast(bits);
-                chunk[j] = z;
-                if !fast {
-                    slow[n_slow] = j as u16;
-                    n_slow += 1;
-                }
-            }
-            g.fix_up(chunk, &words, &slow[..n_slow]);
+            g.finish_block(chunk, &words, &mut slow, n_slow, 16 * groups);
         }
         for (w, v) in st.iter().enumerate() {
             _mm512_storeu_si512(g.s[w].as_mut_ptr().cast(), *v);
@@ -432,10 +406,27 @@ impl Gauss {
         fill_blocks(self, out);
     }
 
-    /// Replaces the listed slow draws of a block by their slow-path values.
+    /// The end of a block, common to every path: the fast draws from `from` on one by
+    /// one (the slow ones appended to `slow[..n_slow]`, branch-free), then every
+    /// listed slow draw replaced by its slow-path value.
     #[inline(always)]
-    fn fix_up(&mut self, chunk: &mut [f64], words: &[u64; BLOCK_WORDS], slow: &[u16]) {
-        for &j in slow {
+    fn finish_block(
+        &mut self,
+        chunk: &mut [f64],
+        words: &[u64; BLOCK_WORDS],
+        slow: &mut [u16; BLOCK],
+        mut n_slow: usize,
+        from: usize,
+    ) {
+        for (j, o) in chunk.iter_mut().enumerate().skip(from) {
+            let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
+            let (z, fast) = self.fast(bits);
+            *o = z;
+            // Branch-free append: always written, kept only if slow (n_slow ≤ j).
+            slow[n_slow & (BLOCK - 1)] = j as u16;
+            n_slow += usize::from(!fast);
+        }
+        for &j in &slow[..n_slow] {
             let j = j as usize;
             let bits = (words[j / 2] >> (32 * (j & 1))) as u32;
             chunk[j] = self.slow(bits);
