@@ -480,7 +480,18 @@ pub struct FilterConfig {
     pub drift_sigma_mps: f64,
     /// zi change per update δzi (σ), m.
     pub zi_sigma_m: f64,
-    /// w* change per update δw* (σ), m/s.
+    /// w* change per update δw* (σ), m/s. Default 0.01 (the paper gives no value).
+    /// Sensitivity (`updraft campaign --filters rapf --particles 600 --vary
+    /// filter.wstar_sigma_mps=…`, 50 runs × 600 s; weak: 30 runs of a zi 900 m,
+    /// w* 1.5 m/s, radius ×1.5, strength ×0.8 thermal without wind), localisation error
+    /// / lock for 0.01, 0.03, 0.05: default scenario 3.3, 2.8, 2.9 m (lock 100 %);
+    /// Gaussian truth 5.2, 4.6, 4.2 m; weak 11.5 m 47 %, 8.1 m 73 %, 7.6 m 83 % (0.1:
+    /// 15.0 m, 40 %): a faster walk lets the cloud leave a w* prior that is off. Kept
+    /// at 0.01 because on a circle through the thermal (the accuracy example's
+    /// `circle`, 20 seeds) it gives 40.6, 42.0, 49.0 m and at 0.03 the strength of
+    /// only 5 of 8 seeds of the circle test stays within 20 % (w* and the centre trade
+    /// off along the lap); 0.02 is in between (campaign 3.0 m, weak 8.8 m 63 %, circle
+    /// 42.9 m).
     pub wstar_sigma_mps: f64,
     /// Observation noise σ = K1 |·| + K2 (see `noise_scale`): the relative part K1.
     /// Default 0.1 (the paper's 0.5 is kept as a scenario value). RAPF, 600
