@@ -455,6 +455,8 @@ fn resample_jitter_in<V: Wide>(
     let mut dst = [d0, d1, d2, d3, d4, d5].map(|d| &mut d[..n]);
     let lv: [[V; NX]; NX] = l.map(|row| row.map(V::splat));
     let limv = lim.map(V::splat);
+    // Room for the widest lanes (AVX-512: 8).
+    const { assert!(V::N <= 8) };
     let mut clamped = [0u32; 8];
     let full = n - n % V::N;
     for m in (0..full).step_by(V::N) {
