@@ -44,11 +44,6 @@ pub struct Moments {
 /// is deterministic.
 const LANES: usize = 4;
 
-#[inline(always)]
-fn lanes_sum(acc: [f64; LANES]) -> f64 {
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
-}
-
 /// `Σ xᵢ`, in four partial sums (a fixed order: deterministic).
 #[inline(always)]
 pub fn sum(x: &[f64]) -> f64 {
@@ -63,7 +58,7 @@ pub fn sum(x: &[f64]) -> f64 {
     for x in r {
         acc[0] += x;
     }
-    lanes_sum(acc)
+    acc.sum()
 }
 
 /// Particles per block of [`MomentSums::add`]: a block's 10 input and 6 centred

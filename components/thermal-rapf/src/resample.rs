@@ -106,8 +106,7 @@ pub(crate) fn normalise_exp_in<V: F64x4>(a: &[f64], w: &mut [f64]) -> Option<f64
         *wi = v;
         acc[0] += v;
     }
-    let sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    finish(w, m, sum)
+    finish(w, m, acc.sum())
 }
 
 /// The common end of [`normalise`] and [`normalise_exp`]: `w` (unnormalised
