@@ -61,20 +61,16 @@ macro_rules! dispatch_wide {
                 fn avx512($($arg: $ty),*) $(-> $ret)? {
                     $generic::<crate::simd::Avx512>($($arg),*)
                 }
-                #[target_feature(enable = "avx2")]
-                fn avx2($($arg: $ty),*) $(-> $ret)? {
-                    $generic::<crate::simd::Avx>($($arg),*)
-                }
                 if std::is_x86_feature_detected!("avx512f") {
                     // SAFETY: AVX-512F and AVX2 are available (checked just above).
                     return unsafe { avx512($($arg),*) };
                 }
-                if std::is_x86_feature_detected!("avx2") {
-                    // SAFETY: AVX2 is available (checked just above).
-                    return unsafe { avx2($($arg),*) };
-                }
             }
-            $generic::<[f64; 4]>($($arg),*)
+            // Otherwise AVX2 or portable, as `dispatch_lanes!` chooses.
+            dispatch_lanes! {
+                fn narrow($($arg: $ty),*) $(-> $ret)? = $generic
+            }
+            narrow($($arg),*)
         }
     };
 }
