@@ -48,6 +48,12 @@ mod tests {
         let ts = vec![mk(10), mk(20)];
         assert!(truth_at(&ts, 5).is_none());
         assert_eq!(truth_at(&ts, 15).unwrap().header.sim_time_ns, 10);
+        // The last sample at or before: exactly at one, and after the last.
+        let ts = vec![mk(0), mk(20), mk(40)];
+        assert_eq!(truth_at(&ts, 25).unwrap().header.sim_time_ns, 20);
+        assert_eq!(truth_at(&ts, 40).unwrap().header.sim_time_ns, 40);
+        assert_eq!(truth_at(&ts, 99).unwrap().header.sim_time_ns, 40);
+        assert!(truth_at(&[], 5).is_none());
         let mut t = PlantTruth {
             thermal_count: 2,
             ..Default::default()
@@ -60,6 +66,11 @@ mod tests {
         };
         let mut e = ThermalEstimate::default();
         assert_eq!(localization_error_m(&e, &t), Some(50.0));
+        t.thermal_count = 99; // corrupt count: clamped to the array (whose zeros win)
+        assert_eq!(localization_error_m(&e, &t), Some(0.0));
+        t.thermal_count = 0;
+        assert_eq!(localization_error_m(&e, &t), None);
+        t.thermal_count = 2;
         e.state_mean[0] = f64::NAN;
         assert_eq!(localization_error_m(&e, &t), None);
     }

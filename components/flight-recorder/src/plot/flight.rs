@@ -401,39 +401,18 @@ pub fn flight_plots_from(d: &FlightData, out_dir: &Path) -> Result<Vec<PathBuf>,
 mod tests {
     use super::*;
 
+    // `truth_at` and `localization_error_m` are tested where they live
+    // (`updraft_interfaces::scoring`).
     #[test]
-    fn truth_lookup_takes_the_last_sample_at_or_before() {
-        let mk = |ns| {
-            let mut t = PlantTruth::default();
-            t.header.sim_time_ns = ns;
-            t
-        };
-        let ts = vec![mk(0), mk(20), mk(40)];
-        assert_eq!(truth_at(&ts, 25).unwrap().header.sim_time_ns, 20);
-        assert_eq!(truth_at(&ts, 40).unwrap().header.sim_time_ns, 40);
-        assert_eq!(truth_at(&ts, 99).unwrap().header.sim_time_ns, 40);
-        assert!(truth_at(&[], 5).is_none());
-    }
-
-    #[test]
-    fn error_is_to_the_thermal_nearest_the_estimate() {
+    fn target_thermal_checks_the_nearest_index() {
         let mut t = PlantTruth {
-            thermal_count: 2,
+            thermal_count: 1,
             ..Default::default()
         };
         t.thermals[0].x_m = 300.0;
-        t.thermals[1].x_m = 30.0;
-        t.thermals[1].y_m = 40.0;
-        let mut e = ThermalEstimate::default();
-        assert_eq!(localization_error_m(&e, &t), Some(50.0));
-        t.thermal_count = 99; // corrupt count: clamped to the array (whose zeros win)
-        assert_eq!(localization_error_m(&e, &t), Some(0.0));
-        t.thermal_count = 0;
-        assert_eq!(localization_error_m(&e, &t), None);
-        t.thermal_count = 1;
-        e.state_mean[0] = f64::NAN;
-        assert_eq!(localization_error_m(&e, &t), None);
         t.nearest_thermal = 7; // corrupt index: clamped
         assert_eq!(target_thermal(&t).unwrap().x_m, 300.0);
+        t.thermal_count = 0;
+        assert!(target_thermal(&t).is_none());
     }
 }
