@@ -283,14 +283,6 @@ pub fn weighted_moments(cols: [&[f64]; NX], extra: [&[f64]; 3], w: &[f64]) -> Mo
     s.finish()
 }
 
-/// Weighted mean and covariance of a struct-of-arrays particle set
-/// (`cols[k][i]` = state `k` of particle `i`), weights `w` (one pass, see
-/// [`weighted_moments`]).
-pub fn weighted_mean_cov(cols: [&[f64]; NX], w: &[f64]) -> (Vector6<f64>, Matrix6<f64>) {
-    let m = weighted_moments(cols, [w, w, w], w);
-    (m.mean, m.cov)
-}
-
 /// The factor `L` (lower triangular) of the fused per-particle noise
 /// `h² D Dᵀ + diag(q)`: the regularization jitter plus independent process noise of
 /// variance `q[k]` on state `k` (the drift noise of this update, the `zi`, `w*` walk of
