@@ -62,7 +62,7 @@ pub fn normalise_exp(a: &[f64], w: &mut [f64]) -> Option<f64> = normalise_exp_in
 
 /// [`normalise_exp`] in lanes `V`.
 #[inline(always)]
-pub(crate) fn normalise_exp_in<V: F64x4>(a: &[f64], w: &mut [f64]) -> Option<f64> {
+fn normalise_exp_in<V: F64x4>(a: &[f64], w: &mut [f64]) -> Option<f64> {
     debug_assert!(a.len() == w.len());
     let n = w.len();
     let a = &a[..n];
