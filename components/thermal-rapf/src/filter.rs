@@ -296,20 +296,11 @@ fn unit_disc(rng: &mut Pcg64Mcg) -> (f64, f64) {
     }
 }
 
-/// Reflects `x` above `lo`.
-fn reflect_above(x: f64, lo: f64) -> f64 {
-    if x < lo { (2.0 * lo - x).max(lo) } else { x }
-}
-
-/// Caps the drift speed at 6 m/s by scaling.
+/// Caps the drift speed at 6 m/s by scaling (the jitter's rule).
 #[inline(always)]
-fn cap_drift(u: &mut f64, v: &mut f64) {
-    let s2 = *u * *u + *v * *v;
-    if s2 > MAX_DRIFT_SPEED_MPS * MAX_DRIFT_SPEED_MPS {
-        let k = MAX_DRIFT_SPEED_MPS / s2.sqrt();
-        *u *= k;
-        *v *= k;
-    }
+fn cap_drift(u: f64, v: f64) -> (f64, f64) {
+    const MAX2: f64 = MAX_DRIFT_SPEED_MPS * MAX_DRIFT_SPEED_MPS;
+    regularize::cap_speed(u, v, MAX_DRIFT_SPEED_MPS, MAX2, 1.0)
 }
 
 impl ThermalFilter {
@@ -477,8 +468,8 @@ impl ThermalFilter {
         self.p.y[i] = ay + self.generation_radius_m * dy;
         self.p.u[i] = MAX_DRIFT_SPEED_MPS * du;
         self.p.v[i] = MAX_DRIFT_SPEED_MPS * dv;
-        self.p.zi[i] = reflect_above(zi, ZI_FLOOR_M);
-        self.p.ws[i] = reflect_above(ws, WSTAR_FLOOR_MPS);
+        self.p.zi[i] = regularize::reflect_above(zi, ZI_FLOOR_M);
+        self.p.ws[i] = regularize::reflect_above(ws, WSTAR_FLOOR_MPS);
     }
 
     fn regenerate_all(&mut self, ax: f64, ay: f64) {
@@ -519,8 +510,8 @@ impl ThermalFilter {
         if walk {
             let (ez, ew) = ewalk.split_at(n);
             for i in 0..n {
-                zi[i] = reflect_above(zi[i] + sz * ez[i], ZI_FLOOR_M);
-                ws[i] = reflect_above(ws[i] + sw * ew[i], WSTAR_FLOOR_MPS);
+                zi[i] = regularize::reflect_above(zi[i] + sz * ez[i], ZI_FLOOR_M);
+                ws[i] = regularize::reflect_above(ws[i] + sw * ew[i], WSTAR_FLOOR_MPS);
             }
         }
         if fused {
@@ -529,10 +520,7 @@ impl ThermalFilter {
             let sd = uv_var.sqrt();
             let (eu, ev) = euv.split_at(n);
             for i in 0..n {
-                let (mut a, mut b) = (u[i] + sd * eu[i], v[i] + sd * ev[i]);
-                cap_drift(&mut a, &mut b);
-                u[i] = a;
-                v[i] = b;
+                (u[i], v[i]) = cap_drift(u[i] + sd * eu[i], v[i] + sd * ev[i]);
             }
         }
     }

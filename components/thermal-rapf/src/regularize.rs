@@ -384,29 +384,37 @@ fn jitter_one<R: Real>(l: &[[R; NX]; NX], e: [R; NX], p: [R; NX], lim: &[R; 5]) 
         }
         s
     };
-    let x = p[0].add(j(0));
-    let y = p[1].add(j(1));
-    let (a, b) = (p[2].add(j(2)), p[3].add(j(3)));
-    let s2 = a.mul(a).add(b.mul(b));
-    // The square root and division only where a lane is over the cap (rare; they
-    // are the slowest operations here); `× 1` otherwise, the same bits.
-    let k = if s2.any_gt(max2) {
-        s2.select_gt(max2, max_speed.div(s2.sqrt()), one)
-    } else {
-        one
-    };
-    let z = p[4].add(j(4));
-    let zr = zi_floor.add(zi_floor).sub(z).pick_max(zi_floor);
-    let w = p[5].add(j(5));
-    let wr = ws_floor.add(ws_floor).sub(w).pick_max(ws_floor);
+    let (u, v) = cap_speed(p[2].add(j(2)), p[3].add(j(3)), max_speed, max2, one);
     [
-        x,
-        y,
-        a.mul(k),
-        b.mul(k),
-        zi_floor.select_gt(z, zr, z),
-        ws_floor.select_gt(w, wr, w),
+        p[0].add(j(0)),
+        p[1].add(j(1)),
+        u,
+        v,
+        reflect_above(p[4].add(j(4)), zi_floor),
+        reflect_above(p[5].add(j(5)), ws_floor),
     ]
+}
+
+/// `x` reflected above `lo` (`2 lo − x`, at least `lo`, where `x < lo`), lane by lane;
+/// the filter's scalar rule too (`R = f64`).
+#[inline(always)]
+pub fn reflect_above<R: Real>(x: R, lo: R) -> R {
+    let r = lo.add(lo).sub(x).pick_max(lo);
+    lo.select_gt(x, r, x)
+}
+
+/// The speed of `(a, b)` capped at `max` (`max2 = max²`, `one = 1`) by scaling, lane by
+/// lane; the filter's scalar rule too (`R = f64`). The square root and division only
+/// where a lane is over the cap (rare; they are the slowest operations of the jitter);
+/// `× 1` in the other lanes, the same bits.
+#[inline(always)]
+pub fn cap_speed<R: Real>(a: R, b: R, max: R, max2: R, one: R) -> (R, R) {
+    let s2 = a.mul(a).add(b.mul(b));
+    if !s2.any_gt(max2) {
+        return (a, b);
+    }
+    let k = s2.select_gt(max2, max.div(s2.sqrt()), one);
+    (a.mul(k), b.mul(k))
 }
 
 /// [`resample_jitter`] in lanes `V`, the remainder one by one.
