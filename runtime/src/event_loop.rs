@@ -2,13 +2,21 @@
 //! WaitSet) until an upstream process notifies it, a deadline passes, or a signal
 //! arrives. No busy polling and no sleep loops: between ticks a process uses no CPU.
 //!
-//! The loop also ends the process in order: SIGINT/SIGTERM (iceoryx2's WaitSet wakes
-//! on them), a [`wake_id::SHUTDOWN`] event from `updraft run`, or the parent process
+//! The loop also ends the process in order: SIGINT/SIGTERM (they interrupt the wait),
+//! a [`wake_id::SHUTDOWN`] event from `updraft run`, or the parent process
 //! going away (checked at most once a second, on a WaitSet timeout) all return an
 //! [`Exit`] so the shell can finish what is open (the recorder closes its file). A
 //! signal's [`Exit::Signal`] says which one, for the conventional exit status
 //! ([`Signal::exit_code`]: 130 for SIGINT, 143 for SIGTERM).
+//!
+//! Only SIGINT and SIGTERM end the loop. Any other signal that interrupts the wait
+//! (SIGCONT after Ctrl-Z and `fg`, SIGURG, a debugger attaching) resumes it. The loop
+//! records SIGINT/SIGTERM in a flag of its own that no other signal overwrites, and
+//! gives the job-control and urgent-data signals back their default action (iceoryx2
+//! catches them): Ctrl-Z suspends the process, SIGURG is ignored.
 
+use std::sync::Once;
+use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
@@ -59,8 +67,7 @@ pub enum Exit {
 /// The signal that ended an [`EventLoop`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Signal {
-    /// SIGINT (Ctrl-C). Also any other signal that interrupted the wait and was not
-    /// SIGTERM: the loop has always ended on those, as on an interrupt.
+    /// SIGINT (Ctrl-C).
     Interrupt,
     /// SIGTERM.
     Terminate,
@@ -89,15 +96,68 @@ impl Signal {
         u8::try_from(128 + self.number()).expect("SIGINT and SIGTERM are below 128")
     }
 
-    /// Takes the last termination signal iceoryx2's handler recorded, if any (other
-    /// signals it records are dropped: they do not end the loop).
+    /// Takes the termination signal received since the last call, if any (SIGTERM
+    /// wins over SIGINT when both came).
     fn take() -> Option<Self> {
-        match SignalHandler::last_signal() {
-            Some(NonFatalFetchableSignal::Interrupt) => Some(Self::Interrupt),
-            Some(NonFatalFetchableSignal::Terminate) => Some(Self::Terminate),
+        match TERMINATION.swap(0, Ordering::Relaxed) {
+            libc::SIGINT => Some(Self::Interrupt),
+            libc::SIGTERM => Some(Self::Terminate),
             _ => None,
         }
     }
+}
+
+/// The termination signal received and not yet taken (0: none).
+static TERMINATION: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn record_termination(signal: libc::c_int) {
+    // Async-signal-safe: one atomic operation. SIGTERM is never replaced by SIGINT.
+    if signal == libc::SIGTERM || TERMINATION.load(Ordering::Relaxed) != libc::SIGTERM {
+        TERMINATION.store(signal, Ordering::Relaxed);
+    }
+}
+
+/// Signals iceoryx2 catches that must not be caught here: default action restored.
+const DEFAULT_ACTION: [libc::c_int; 5] = [
+    libc::SIGCONT,
+    libc::SIGTSTP,
+    libc::SIGTTIN,
+    libc::SIGTTOU,
+    libc::SIGURG,
+];
+
+/// Installs this module's signal dispositions once per process (see the module docs).
+fn install_signal_handlers() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // iceoryx2 installs its handlers on first use of its signal handler; make that
+        // happen now so it cannot replace these later, and keep a termination signal
+        // it caught before.
+        match SignalHandler::last_signal() {
+            Some(NonFatalFetchableSignal::Interrupt) => record_termination(libc::SIGINT),
+            Some(NonFatalFetchableSignal::Terminate) => record_termination(libc::SIGTERM),
+            _ => {}
+        }
+        let set = |signal: libc::c_int, handler: libc::sighandler_t| {
+            // SAFETY: a zeroed sigaction with an empty mask is valid; the handler only
+            // touches an atomic (async-signal-safe), or is SIG_DFL.
+            unsafe {
+                let mut action: libc::sigaction = std::mem::zeroed();
+                action.sa_sigaction = handler;
+                // Restart ordinary system calls; the WaitSet's wait is never restarted,
+                // so a termination signal still ends it.
+                action.sa_flags = libc::SA_RESTART;
+                libc::sigemptyset(&mut action.sa_mask);
+                libc::sigaction(signal, &action, std::ptr::null_mut());
+            }
+        };
+        let handler = record_termination as extern "C" fn(libc::c_int) as libc::sighandler_t;
+        set(libc::SIGINT, handler);
+        set(libc::SIGTERM, handler);
+        for s in DEFAULT_ACTION {
+            set(s, libc::SIG_DFL);
+        }
+    });
 }
 
 /// A process's event loop around its wake-up listener.
@@ -108,6 +168,7 @@ pub struct EventLoop {
 
 impl EventLoop {
     pub fn new(wake: Wake) -> Self {
+        install_signal_handlers();
         Self {
             wake,
             parent: std::os::unix::process::parent_id(),
@@ -120,7 +181,10 @@ impl EventLoop {
         &self,
         mut step: impl FnMut(Wakeup) -> Result<Flow, RuntimeError>,
     ) -> Result<Exit, RuntimeError> {
+        // The WaitSet's own check would consume a termination signal without saying
+        // which one; this loop checks its flag itself.
         let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| RuntimeError::Ipc(format!("cannot create a WaitSet: {e:?}")))?;
         let guard = waitset
@@ -135,8 +199,7 @@ impl EventLoop {
                     .saturating_duration_since(Instant::now())
                     .min(WATCHDOG_PERIOD),
             };
-            // Take a signal that came while `step` ran here, not in the WaitSet: its
-            // own check consumes it without saying which signal it was.
+            // A termination signal that came while `step` ran.
             if let Some(sig) = Signal::take() {
                 return Ok(Exit::Signal(sig));
             }
@@ -171,9 +234,13 @@ impl EventLoop {
             }
             match r {
                 WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => {
-                    // The WaitSet reports either for either signal (`Interrupt` is any
-                    // EINTR); iceoryx2's handler recorded which one came.
-                    return Ok(Exit::Signal(Signal::take().unwrap_or(Signal::Interrupt)));
+                    // `Interrupt` is any EINTR: end only on SIGINT/SIGTERM, resume the
+                    // wait after any other signal (the deadline is recomputed).
+                    match Signal::take() {
+                        Some(sig) => return Ok(Exit::Signal(sig)),
+                        None if !notified => continue,
+                        None => {}
+                    }
                 }
                 WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => {}
             }
