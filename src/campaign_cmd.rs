@@ -43,6 +43,9 @@ pub struct CampaignArgs {
     /// (and plots of a sweep).
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace the results of an earlier campaign in --out.
+    #[arg(long)]
+    pub force: bool,
     /// Run only shard K of N (1-based, `K/N`): runs i with i mod N = K − 1.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<Shard>,
@@ -59,9 +62,13 @@ pub struct MergeArgs {
     /// Shard output directories to combine.
     #[arg(required = true)]
     pub dirs: Vec<PathBuf>,
-    /// Output directory for the merged table (default: the first directory's parent /merged).
+    /// Output directory for the merged table (default: the first directory's parent
+    /// /merged); never one of the shards.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace the results of an earlier merge in --out.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Runs the campaign of `scenario` (its seed is the campaign seed: run i flies with
@@ -76,6 +83,7 @@ pub fn run(args: CampaignArgs, scenario: &ScenarioArgs) -> CliResult {
     config.by = args.by;
     config.threads = args.jobs.unwrap_or(config.threads);
     let plan = Plan::new(&config)?;
+    io::check_out_dir(&args.out, args.force, &[])?;
 
     let bar = if args.quiet {
         ProgressBar::hidden()
@@ -90,7 +98,7 @@ pub fn run(args: CampaignArgs, scenario: &ScenarioArgs) -> CliResult {
     );
     let campaign = updraft_campaign::run(&plan, &|| bar.inc(1));
     bar.finish_and_clear();
-    let table = io::write_dir(&args.out, &campaign?)?;
+    let table = io::write_dir(&args.out, &campaign?, args.force)?;
     out::print(table)?;
     eprintln!(
         "wrote {}/{{{},{},{},{}}}",
@@ -105,19 +113,20 @@ pub fn run(args: CampaignArgs, scenario: &ScenarioArgs) -> CliResult {
 
 /// `updraft campaign merge`: combines shard directories exactly.
 pub fn merge(args: MergeArgs) -> CliResult {
+    let out = args.out.clone().unwrap_or_else(|| {
+        args.dirs[0]
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join("merged")
+    });
+    io::check_out_dir(&out, args.force, &args.dirs)?;
     let parts = args
         .dirs
         .iter()
         .map(|d| io::read_dir(d).map(|c| (d.clone(), c)))
         .collect::<Result<Vec<_>, _>>()?;
     let merged = updraft_campaign::merge(parts)?;
-    let out = args.out.unwrap_or_else(|| {
-        args.dirs[0]
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join("merged")
-    });
-    let table = io::write_dir(&out, &merged)?;
+    let table = io::write_dir(&out, &merged, args.force)?;
     out::print(table)?;
     eprintln!("merged {} rows into {}", merged.rows.len(), out.display());
     Ok(())

@@ -45,6 +45,9 @@ pub struct ComponentArgs {
     /// flight-recorder: the MCAP file to write.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// flight-recorder: replace an existing --out file (never writes through a symlink).
+    #[arg(long)]
+    pub force: bool,
     /// thermal-estimator: particle-cloud rate of a particle filter, Hz of sim time (0: none).
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_HZ)]
     pub cloud_hz: f64,
@@ -63,6 +66,7 @@ pub fn run(args: ComponentArgs) -> CliResult<ExitCode> {
         scenario: updraft_models::draw::resolve_draw(&args.scenario.load()?),
         clock: args.clock,
         out: args.out,
+        force: args.force,
         cloud_hz: args.cloud_hz,
         cloud_particles: args.cloud_particles,
     };

@@ -46,6 +46,9 @@ pub enum LogCommand {
         /// Output folder (created if missing).
         #[arg(long, default_value = "plots")]
         out: PathBuf,
+        /// Replace existing figures (a symlink there is replaced, never followed).
+        #[arg(long)]
+        force: bool,
     },
     /// One topic as CSV or JSON lines.
     Export {
@@ -55,11 +58,17 @@ pub enum LogCommand {
         topic: String,
         #[arg(long, value_enum, default_value_t = Format::Csv)]
         format: Format,
-        /// Output file; standard output when absent.
+        /// Output file (created new); standard output when absent.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Replace an existing --out file (a symlink there is replaced, never followed).
+        #[arg(long)]
+        force: bool,
     },
 }
+
+/// The files `updraft log plot` writes into its folder.
+const PLOT_FILES: [&str; 4] = ["map.png", "map.svg", "timeseries.png", "timeseries.svg"];
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum Format {
@@ -83,10 +92,20 @@ pub fn run(cmd: LogCommand) -> CliResult {
             }
             Ok(())
         }
-        LogCommand::Plot { file, out } => {
+        LogCommand::Plot { file, out, force } => {
             let log = open(&file)?;
             if log.message_count() == 0 {
                 return Err(format!("{} holds no messages to plot", file.display()).into());
+            }
+            // Each figure is created new here (the plotting backends then write into
+            // these files), so none is overwritten without --force or through a link.
+            std::fs::create_dir_all(&out)
+                .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            for name in PLOT_FILES {
+                drop(updraft_interfaces::files::create_new(
+                    &out.join(name),
+                    force,
+                )?);
             }
             for f in flight_plots(&log, &out)? {
                 out::println(format_args!("wrote {}", f.display()))?;
@@ -98,6 +117,7 @@ pub fn run(cmd: LogCommand) -> CliResult {
             topic,
             format,
             out,
+            force,
         } => {
             let log = open(&file)?;
             let format = match format {
@@ -106,8 +126,7 @@ pub fn run(cmd: LogCommand) -> CliResult {
             };
             let written = match &out {
                 Some(path) => {
-                    let f = std::fs::File::create(path)
-                        .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+                    let f = updraft_interfaces::files::create_new(path, force)?;
                     let mut w = std::io::BufWriter::new(f);
                     let s = export_topic(&log, &topic, format, &mut w);
                     s.and_then(|s| w.flush().map(|_| s).map_err(ExportError::Io))

@@ -50,9 +50,55 @@ pub fn run(cmd: ModelCommand) -> CliResult {
     }
 }
 
+/// Longest CSV line read, bytes: a longer one (or input without newlines, such as
+/// `/dev/zero`) is an error naming its line, not unbounded memory.
+pub const MAX_LINE_BYTES: u64 = 64 << 10;
+
+/// The lines of `input`, each read with at most [`MAX_LINE_BYTES`]; a leading UTF-8
+/// byte-order mark is dropped.
+fn bounded_lines(mut input: impl BufRead) -> impl Iterator<Item = Result<String, String>> {
+    let mut line_no = 0usize;
+    let mut done = false;
+    std::iter::from_fn(move || {
+        if done {
+            return None;
+        }
+        line_no += 1;
+        let mut buf = Vec::new();
+        let read =
+            std::io::Read::take(input.by_ref(), MAX_LINE_BYTES + 1).read_until(b'\n', &mut buf);
+        match read {
+            Err(e) => {
+                done = true;
+                Some(Err(format!("line {line_no}: cannot read: {e}")))
+            }
+            Ok(0) => None,
+            Ok(_) if buf.len() as u64 > MAX_LINE_BYTES && !buf.ends_with(b"\n") => {
+                done = true;
+                Some(Err(format!(
+                    "line {line_no} is longer than {} KiB; is the input CSV?",
+                    MAX_LINE_BYTES >> 10
+                )))
+            }
+            Ok(_) => {
+                if buf.ends_with(b"\n") {
+                    buf.pop();
+                    if buf.ends_with(b"\r") {
+                        buf.pop();
+                    }
+                }
+                if line_no == 1 && buf.starts_with(&[0xEF, 0xBB, 0xBF]) {
+                    buf.drain(..3);
+                }
+                Some(String::from_utf8(buf).map_err(|_| format!("line {line_no} is not UTF-8")))
+            }
+        }
+    })
+}
+
 /// Evaluates `model` on every CSV row of `input`; writes the rows with the outputs.
 pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) -> CliResult {
-    let mut lines = input.lines().enumerate();
+    let mut lines = bounded_lines(input).enumerate();
     let header = loop {
         match lines.next() {
             Some((_, line)) => {
@@ -69,6 +115,11 @@ pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) 
         }
     };
     let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+    for (i, n) in names.iter().enumerate() {
+        if names[..i].contains(n) {
+            return Err(format!("line 1: the header has the column {n:?} twice").into());
+        }
+    }
     let find = |name: &str| names.iter().position(|n| n == name);
     let required = |name: &str| {
         find(name).ok_or_else(|| {
@@ -208,6 +259,23 @@ mod tests {
         let e = run_csv("zi_m,wstar_mps,h_m,r_m,n_thermals,area_m2\n1401,2.56,300,0,1000,10000\n")
             .unwrap_err();
         assert!(e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn endless_lines_duplicate_columns_and_a_bom() {
+        let mut out = Vec::new();
+        let e = allen_csv(
+            UpdraftModel::AllenReference,
+            std::io::BufReader::new(std::io::repeat(0)),
+            &mut out,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("line 1 is longer than 64 KiB"), "{e}");
+        let e = run_csv("zi_m,wstar_mps,h_m,r_m,h_m\n1401,2.56,300,0,1\n").unwrap_err();
+        assert!(e.contains("\"h_m\" twice"), "{e}");
+        let out = run_csv("\u{feff}zi_m,wstar_mps,h_m,r_m\r\n1401,2.56,300,0\r\n").unwrap();
+        assert!(out.starts_with("zi_m,"), "{out}");
     }
 
     #[test]

@@ -68,9 +68,13 @@ pub struct RunArgs {
     /// realtime the plant paces ticks to the wall clock.
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     pub clock: ClockMode,
-    /// The MCAP flight log to write.
+    /// The MCAP flight log to write (created new: an existing file is kept unless
+    /// --force; checked before any process starts).
     #[arg(long, default_value = "updraft.mcap")]
     pub out: PathBuf,
+    /// Replace an existing --out file (a symlink there is replaced, never followed).
+    #[arg(long)]
+    pub force: bool,
     /// Bus name (services `updraft/<bus>/...`): give concurrent runs different ones.
     #[arg(long, default_value = updraft_interfaces::DEFAULT_BUS)]
     pub bus: String,
@@ -222,7 +226,9 @@ fn spawn(id: ComponentId, args: &RunArgs, scenario_file: &std::path::Path) -> Cl
         .stdout(Stdio::null());
     match id {
         ComponentId::FlightRecorder => {
-            cmd.arg("--out").arg(&args.out);
+            // The launcher created the file (new) before starting anyone; the recorder
+            // replaces that empty file.
+            cmd.arg("--out").arg(&args.out).arg("--force");
         }
         ComponentId::ThermalEstimator => {
             cmd.arg("--cloud-hz").arg(args.cloud_hz.to_string());
@@ -275,6 +281,10 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
         )
         .into());
     }
+    // The output is checked, and created new, before any process starts.
+    drop(updraft_interfaces::files::create_new(
+        &args.out, args.force,
+    )?);
     let scenario_file =
         std::env::temp_dir().join(format!("updraft-{}-{}.toml", args.bus, std::process::id()));
     std::fs::write(&scenario_file, scenario.to_toml())?;

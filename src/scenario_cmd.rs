@@ -97,7 +97,7 @@ fn looks_like_a_name(value: &str) -> bool {
 /// Loads and validates a scenario: an embedded one when `file` is written as a name
 /// (no `/`, no `.toml`) and is one, else the file (`-` = stdin). The error names the
 /// file, and for a name that is neither, both possibilities.
-pub fn load(file: &PathBuf) -> Result<Scenario, Error> {
+pub fn load(file: &std::path::Path) -> Result<Scenario, Error> {
     let value = file.to_string_lossy();
     if looks_like_a_name(&value)
         && let Some(e) = embedded(&value)
@@ -113,11 +113,15 @@ pub fn load(file: &PathBuf) -> Result<Scenario, Error> {
         )
         .into());
     }
+    let limit = updraft_interfaces::files::MAX_TEXT_INPUT_BYTES;
     let text = if file.as_os_str() == "-" {
-        std::io::read_to_string(std::io::stdin())
-            .map_err(|e| format!("cannot read the scenario from standard input: {e}"))?
+        updraft_interfaces::files::read_to_string_limited(
+            std::io::stdin().lock(),
+            limit,
+            "the scenario on standard input",
+        )?
     } else {
-        std::fs::read_to_string(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?
+        updraft_interfaces::files::read_file_limited(file, limit)?
     };
     Scenario::from_toml(&text).map_err(|e| format!("{}: {e}", file.display()).into())
 }

@@ -442,12 +442,58 @@ pub fn summary_json(cells: &[CellSummary], vary_key: Option<&str>) -> serde_json
     )
 }
 
-fn write(dir: &Path, name: &str, text: &str) -> Result<(), Error> {
+fn write(dir: &Path, name: &str, text: &str, force: bool) -> Result<(), Error> {
+    use std::io::Write;
     let path = dir.join(name);
-    std::fs::write(&path, text).map_err(|e| Error::File {
-        path,
-        message: format!("cannot write: {e}"),
+    let file = updraft_interfaces::files::create_new(&path, force);
+    file.and_then(|mut f| {
+        f.write_all(text.as_bytes())
+            .map_err(|e| format!("cannot write: {e}"))
     })
+    .map_err(|message| Error::File { path, message })
+}
+
+/// The files [`write_dir`] writes.
+pub const RESULT_FILES: [&str; 4] = [RUNS_CSV, TABLE_MD, SUMMARY_JSON, CAMPAIGN_JSON];
+
+/// Checks, before anything runs, that results can be written to `dir`: it is not a
+/// symlink, is not one of `inputs` (a merge's shards: never overwritten, even with
+/// `force`), and holds no results unless `force`.
+pub fn check_out_dir(dir: &Path, force: bool, inputs: &[PathBuf]) -> Result<(), Error> {
+    let err = |message: String| Error::File {
+        path: dir.to_path_buf(),
+        message,
+    };
+    let Ok(meta) = std::fs::symlink_metadata(dir) else {
+        return Ok(());
+    };
+    if meta.file_type().is_symlink() {
+        return Err(err("is a symlink; give the real directory".into()));
+    }
+    if !meta.is_dir() {
+        return Err(err("exists and is not a directory".into()));
+    }
+    let same = |p: &PathBuf| match (p.canonicalize(), dir.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if inputs.iter().any(same) {
+        return Err(err(
+            "is one of the shards being merged; choose another --out".into(),
+        ));
+    }
+    let present: Vec<&str> = RESULT_FILES
+        .iter()
+        .copied()
+        .filter(|f| std::fs::symlink_metadata(dir.join(f)).is_ok())
+        .collect();
+    if !force && !present.is_empty() {
+        return Err(err(format!(
+            "already holds results ({}); pass --force to replace them, or choose another --out",
+            present.join(", ")
+        )));
+    }
+    Ok(())
 }
 
 fn read(dir: &Path, name: &str) -> Result<(PathBuf, String), Error> {
@@ -463,7 +509,10 @@ fn read(dir: &Path, name: &str) -> Result<(PathBuf, String), Error> {
 
 /// Writes the campaign's directory `dir` (created): runs.csv, table.md, summary.json,
 /// campaign.json and, for a sweep, its plots. Returns the table.
-pub fn write_dir(dir: &Path, campaign: &Campaign) -> Result<String, Error> {
+///
+/// Each file is created new: an existing one is replaced only with `force` (see
+/// [`check_out_dir`], which callers run before the campaign).
+pub fn write_dir(dir: &Path, campaign: &Campaign, force: bool) -> Result<String, Error> {
     std::fs::create_dir_all(dir).map_err(|e| Error::File {
         path: dir.to_path_buf(),
         message: format!("cannot create: {e}"),
@@ -471,11 +520,11 @@ pub fn write_dir(dir: &Path, campaign: &Campaign) -> Result<String, Error> {
     let info = &campaign.info;
     let cells = campaign.cells();
     let table = campaign.table_of(&cells);
-    write(dir, RUNS_CSV, &runs_csv(&campaign.rows))?;
-    write(dir, TABLE_MD, &table)?;
+    write(dir, RUNS_CSV, &runs_csv(&campaign.rows), force)?;
+    write(dir, TABLE_MD, &table, force)?;
     let summary = summary_json(&cells, info.vary_key.as_deref());
-    write(dir, SUMMARY_JSON, &pretty(&summary))?;
-    write(dir, CAMPAIGN_JSON, &pretty(info))?;
+    write(dir, SUMMARY_JSON, &pretty(&summary), force)?;
+    write(dir, CAMPAIGN_JSON, &pretty(info), force)?;
     if let Some(key) = &info.vary_key {
         crate::plot::error_vs_value(dir, key, &info.vary_values, &cells).map_err(|e| {
             Error::File {

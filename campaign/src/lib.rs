@@ -98,9 +98,10 @@ impl Campaign {
 pub fn merge(parts: impl IntoIterator<Item = (PathBuf, Campaign)>) -> Result<Campaign, Error> {
     let mut first: Option<(PathBuf, CampaignInfo)> = None;
     let mut rows = Vec::new();
+    let mut shards = Vec::new();
     for (origin, part) in parts {
         let mut info = part.info;
-        info.shard = None;
+        shards.extend(info.shard.take());
         match &first {
             None => first = Some((origin.clone(), info)),
             Some((first_origin, first_info)) if *first_info != info => {
@@ -129,6 +130,7 @@ pub fn merge(parts: impl IntoIterator<Item = (PathBuf, Campaign)>) -> Result<Cam
     }
     let (_, info) = first.ok_or_else(|| Error::Merge("no shard to merge".into()))?;
     rows.sort_by_key(|(key, _)| *key);
+    let expected = info.runs * info.estimators.len() * info.vary_values.len().max(1);
     for w in rows.windows(2) {
         if w[0].0 == w[1].0 {
             let r = &w[0].1;
@@ -138,6 +140,32 @@ pub fn merge(parts: impl IntoIterator<Item = (PathBuf, Campaign)>) -> Result<Cam
                 r.spec()
             )));
         }
+    }
+    if rows.len() != expected {
+        let mut given: Vec<String> = shards.iter().map(|s| s.to_string()).collect();
+        given.sort();
+        let missing = match shards.first().map(|s| s.n()) {
+            Some(n) if shards.iter().all(|s| s.n() == n) => (1..=n)
+                .filter(|k| shards.iter().all(|s| s.k() != *k))
+                .map(|k| format!("{k}/{n}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            _ => String::new(),
+        };
+        return Err(Error::Merge(format!(
+            "incomplete: {} of the campaign's {expected} flights (shards given: {}{})",
+            rows.len(),
+            if given.is_empty() {
+                "none".to_string()
+            } else {
+                given.join(", ")
+            },
+            if missing.is_empty() {
+                String::new()
+            } else {
+                format!("; missing: {missing}")
+            }
+        )));
     }
     Ok(Campaign {
         info,

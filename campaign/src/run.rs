@@ -131,9 +131,17 @@ impl Plan {
             version: env!("CARGO_PKG_VERSION").to_string(),
             by: config.by.clone(),
         };
-        let runs = (0..config.runs)
+        let runs: Vec<usize> = (0..config.runs)
             .filter(|&i| config.shard.is_none_or(|s| s.contains(i)))
             .collect();
+        if runs.is_empty()
+            && let Some(s) = config.shard
+        {
+            return Err(Error::Config(format!(
+                "shard {s} of a campaign of {} run(s) holds no run (use at most {} shards)",
+                config.runs, config.runs
+            )));
+        }
         Ok(Self {
             info,
             scenarios,

@@ -14,6 +14,7 @@
 pub mod component;
 pub mod embedded;
 pub mod estimator;
+pub mod files;
 pub mod messages;
 pub mod physics;
 pub mod scenario;

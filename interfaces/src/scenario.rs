@@ -974,8 +974,8 @@ impl Scenario {
 
     /// Reads, parses and validates a scenario file.
     pub fn from_file(path: &std::path::Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ScenarioError::Parse(format!("cannot read {}: {e}", path.display())))?;
+        let text = crate::files::read_file_limited(path, crate::files::MAX_TEXT_INPUT_BYTES)
+            .map_err(ScenarioError::Parse)?;
         Self::from_toml(&text)
     }
 

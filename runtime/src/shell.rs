@@ -27,6 +27,8 @@ pub struct ProcessConfig {
     pub clock: ClockMode,
     /// The recorder's output file.
     pub out: Option<PathBuf>,
+    /// Whether the recorder may replace an existing output file.
+    pub force: bool,
     /// The filter's particle-cloud rate, Hz (0: none).
     pub cloud_hz: f64,
     /// Particles kept in the decimated cloud.

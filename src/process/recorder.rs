@@ -188,8 +188,8 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         .out
         .clone()
         .ok_or_else(|| RuntimeError::Config("flight-recorder needs --out FILE.mcap".into()))?;
-    let file = File::create(&path)
-        .map_err(|e| RuntimeError::Config(format!("cannot create {}: {e}", path.display())))?;
+    let file =
+        updraft_interfaces::files::create_new(&path, cfg.force).map_err(RuntimeError::Config)?;
     let writer = FlightLogWriter::new(
         BufWriter::new(file),
         &RunMetadata {
