@@ -6,7 +6,7 @@
 //! chunk gives a partial result and a warning on stderr; a file that is not MCAP is an
 //! error naming the file.
 
-use std::collections::BTreeMap;
+use std::cell::RefCell;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -14,11 +14,11 @@ use clap::{Subcommand, ValueEnum};
 use updraft_flight_recorder::export::ExportError;
 use updraft_flight_recorder::export::{ExportFormat, export_topic};
 use updraft_flight_recorder::plot::flight::flight_plots;
-use updraft_flight_recorder::{FlightLog, LogError};
+use updraft_flight_recorder::{DecodeError, FlightLog, LogError, Recordable, Stamped};
 use updraft_interfaces::{
     EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate, stats, topics,
 };
-use updraft_pipeline::summary::summarize;
+use updraft_pipeline::summary::summarize_streams;
 
 use crate::{CliResult, Error, out};
 
@@ -311,6 +311,76 @@ pub fn info_text(log: &FlightLog, file: &Path, full_scenario: bool) -> String {
     s
 }
 
+/// A log file's run summary and what reading it met.
+pub struct FileSummary {
+    pub summary: updraft_pipeline::RunSummary,
+    /// Plant truths that decoded.
+    pub truths: u64,
+    /// Per topic: messages that did not decode or were implausible, and the first
+    /// reason.
+    pub undecodable: Vec<(&'static str, u64, String)>,
+}
+
+/// Decoded messages of `T`'s topic in file order; failures counted in `bad`.
+fn decoded<'a, T: Recordable + 'a>(
+    log: &'a FlightLog,
+    bad: &'a RefCell<(u64, Option<DecodeError>)>,
+) -> impl Iterator<Item = T> + 'a {
+    log.messages::<T>().filter_map(move |m| match m {
+        Ok(s) => Some(s.msg),
+        Err(e) => {
+            let mut b = bad.borrow_mut();
+            b.0 += 1;
+            b.1.get_or_insert(e);
+            None
+        }
+    })
+}
+
+/// The pipeline's run summary of a log file, streamed from it (memory does not grow
+/// with the file); `on_estimate` sees every decoded estimate. `scenario` is the run's
+/// concrete scenario (a draw resolved, as the launcher records it). `messages.recorded` is every message read,
+/// `messages.undecodable` those of the scored topics that did not decode or were
+/// implausible.
+pub fn stream_summary(
+    log: &FlightLog,
+    scenario: &Scenario,
+    mut on_estimate: impl FnMut(&ThermalEstimate),
+) -> FileSummary {
+    let bad_t = RefCell::new((0, None));
+    let bad_e = RefCell::new((0, None));
+    let bad_r = RefCell::new((0, None));
+    let bad_n = RefCell::new((0, None));
+    let truths = std::cell::Cell::new(0u64);
+    let nav = decoded::<NavState>(log, &bad_n).count() as u64;
+    let mut summary = summarize_streams(
+        scenario,
+        decoded::<PlantTruth>(log, &bad_t).inspect(|_| truths.set(truths.get() + 1)),
+        decoded::<ThermalEstimate>(log, &bad_e).inspect(|e| on_estimate(e)),
+        decoded::<EnergyRate>(log, &bad_r),
+        nav,
+    );
+    let mut undecodable = Vec::new();
+    for (topic, bad) in [
+        (topics::PLANT_TRUTH, bad_t),
+        (topics::THERMAL_ESTIMATE, bad_e),
+        (topics::ENERGY_RATE, bad_r),
+        (topics::NAV_STATE, bad_n),
+    ] {
+        let (n, first) = bad.into_inner();
+        if n > 0 {
+            summary.messages.undecodable += n;
+            undecodable.push((topic, n, first.map_or_else(String::new, |e| e.to_string())));
+        }
+    }
+    summary.messages.recorded = log.message_count();
+    FileSummary {
+        summary,
+        truths: truths.get(),
+        undecodable,
+    }
+}
+
 /// Percentiles of wall-clock figures (nearest rank), ms.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct Timing {
@@ -353,12 +423,13 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
         ));
         Scenario::default()
     });
-    let truths = log.read_sorted::<PlantTruth>();
-    let estimates = log.read_sorted::<ThermalEstimate>();
-    let energy = log.read_sorted::<EnergyRate>();
-    let nav = log.read_sorted::<NavState>();
-    let mut summary = summarize(&scenario, &truths, &estimates, &energy, &nav);
-    if truths.is_empty() {
+    let update = RefCell::new(Vec::new());
+    let file = stream_summary(log, &scenario, |e| {
+        update.borrow_mut().push(e.update_time_us * 1e-3)
+    });
+    let mut summary = file.summary;
+    let truth_present = file.truths > 0;
+    if !truth_present {
         notes.push(
             "truth absent (real flight): localization and strength errors, lock time and \
              the Ėa residual need plant/truth and are n/a"
@@ -369,10 +440,14 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
             summary.duration_s = (b - a) as f64 * 1e-9;
         }
     }
-    if estimates.is_empty() {
+    if summary.estimates == 0 {
         notes.push("no thermal/estimate messages: nothing to score".into());
     }
-    summary.messages.recorded = log.message_count();
+    for (topic, n, first) in &file.undecodable {
+        notes.push(format!(
+            "{n} {topic} message(s) undecodable or implausible, left out (first: {first})"
+        ));
+    }
     match log.losses() {
         Ok(l) => summary.messages.lost = l.total().lost,
         Err(e) => {
@@ -390,36 +465,43 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
     } else {
         "file not finished (recorder killed?)".into()
     });
-    // Timing from publish (wall) times: ticks by plant truth, else nav.
-    let tick_topic = if truths.is_empty() {
-        topics::NAV_STATE
-    } else {
+    // Timing from publish (wall) times, in file order: ticks by plant truth, else nav.
+    let tick_topic = if truth_present {
         topics::PLANT_TRUTH
+    } else {
+        topics::NAV_STATE
     };
-    let mut tick_pub: Vec<(u64, f64)> = log
-        .raw_messages(tick_topic)
-        .map(|m| (m.log_time_ns, m.publish_time_ns as f64 * 1e-6))
-        .collect();
-    tick_pub.sort_by_key(|p| p.0);
-    let intervals: Vec<f64> = tick_pub.windows(2).map(|w| w[1].1 - w[0].1).collect();
-    let plant_ms: BTreeMap<u64, f64> = log
+    let mut intervals = Vec::new();
+    let mut prev: Option<f64> = None;
+    for m in log.raw_messages(tick_topic) {
+        let t = m.publish_time_ns as f64 * 1e-6;
+        if let Some(p) = prev {
+            intervals.push(t - p);
+        }
+        prev = Some(t);
+    }
+    // Plant-to-estimate latency: the two streams joined on the tick (both in tick
+    // order), one message of each held at a time.
+    let ticked = |s: Stamped<PlantTruth>| (s.msg.header.tick, s.publish_time_ns as f64 * 1e-6);
+    let mut plant = log
         .messages::<PlantTruth>()
         .filter_map(Result::ok)
-        .map(|m| (m.msg.header.tick, m.publish_time_ns as f64 * 1e-6))
-        .collect();
-    let est_ms: BTreeMap<u64, f64> = log
-        .messages::<ThermalEstimate>()
-        .filter_map(Result::ok)
-        .map(|m| (m.msg.header.tick, m.publish_time_ns as f64 * 1e-6))
-        .collect();
-    let latency: Vec<f64> = est_ms
-        .iter()
-        .filter_map(|(tick, e)| plant_ms.get(tick).map(|p| e - p))
-        .collect();
-    let update: Vec<f64> = estimates.iter().map(|e| e.update_time_us * 1e-3).collect();
+        .map(ticked)
+        .peekable();
+    let mut latency = Vec::new();
+    for e in log.messages::<ThermalEstimate>().filter_map(Result::ok) {
+        let (tick, t) = (e.msg.header.tick, e.publish_time_ns as f64 * 1e-6);
+        while plant.next_if(|p| p.0 < tick).is_some() {}
+        if let Some(&(pt, p)) = plant.peek()
+            && pt == tick
+        {
+            latency.push(t - p);
+        }
+    }
+    let update = update.into_inner();
     LogSummary {
         summary,
-        truth_present: !truths.is_empty(),
+        truth_present,
         complete: log.is_complete(),
         tick_interval: timing(intervals),
         estimate_latency: timing(latency),

@@ -23,11 +23,8 @@ use crate::{CliResult, out};
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::scoring::localization_error_m;
 use updraft_interfaces::stats::{percentile_sorted, sorted_finite};
-use updraft_interfaces::{
-    AirData, EnergyRate, GuidanceCommand, NavState, PlantTruth, Scenario, ThermalEstimate, Topic,
-    ack_flags,
-};
-use updraft_pipeline::{RunEnd, RunRecord, RunSummary};
+use updraft_interfaces::{PlantTruth, Scenario, ThermalEstimate, Topic, ack_flags};
+use updraft_pipeline::{RunEnd, RunSummary};
 use updraft_runtime::bus::ack_streams;
 use updraft_runtime::{
     AckIn, Bus, ClockMode, ComponentId, EventLoop, Exit, Flow, In, Signal, Waker, wake_id,
@@ -502,18 +499,11 @@ pub fn summarize_file(
     if !log.is_complete() {
         return Err("the file is not complete (no summary section)".into());
     }
-    let record = RunRecord {
-        truths: log.read_all::<PlantTruth>().messages,
-        navs: log.read_all::<NavState>().messages,
-        airs: log.read_all::<AirData>().messages,
-        energies: log.read_all::<EnergyRate>().messages,
-        estimates: log.read_all::<ThermalEstimate>().messages,
-        commands: log.read_all::<GuidanceCommand>().messages,
-        end: end_reason.and_then(RunEnd::from_code),
-    };
-    let mut summary = record.summary(scenario);
+    let mut summary = crate::log_cmd::stream_summary(&log, scenario, |_| {}).summary;
+    summary.end_reason = end_reason
+        .and_then(RunEnd::from_code)
+        .map(|e| e.name().to_string());
     let lost = log.losses().map(|r| r.total().lost).unwrap_or(0);
-    summary.messages.recorded = log.message_count();
     summary.messages.lost = lost;
     Ok((summary, lost))
 }

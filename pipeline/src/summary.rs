@@ -28,7 +28,7 @@
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
-use updraft_interfaces::scoring::{centre_error_m, scored_thermal, truth_at};
+use updraft_interfaces::scoring::{centre_error_m, scored_thermal};
 use updraft_interfaces::stats::{self, finite};
 use updraft_interfaces::{Drawn, EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate};
 use updraft_models::G_MPS2;
@@ -95,6 +95,14 @@ pub struct Climb {
 pub struct Messages {
     pub recorded: u64,
     pub lost: u64,
+    /// Recorded messages that did not decode or failed the reader's plausibility
+    /// checks (a log file only; absent when 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub undecodable: u64,
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 /// The run summary.
@@ -166,32 +174,100 @@ pub fn summarize(
     energy: &[EnergyRate],
     nav: &[NavState],
 ) -> RunSummary {
-    let mass = truths
-        .first()
-        .map(|t| t.mass_kg)
-        .filter(|m| *m > 0.0 && m.is_finite())
-        .unwrap_or(scenario.aircraft.mass_kg);
-    let mut scored = Vec::with_capacity(estimates.len());
-    for e in estimates {
-        let Some(t) = truth_at(truths, e.header.sim_time_ns) else {
+    summarize_streams(
+        scenario,
+        truths.iter().copied(),
+        estimates.iter().copied(),
+        energy.iter().copied(),
+        nav.len() as u64,
+    )
+}
+
+/// The summary from streams of messages, each in time order (estimates by their sim
+/// time, energy rates by their source time): the one implementation behind
+/// [`summarize`]. It holds the latest truth and a few scalars per estimate and per
+/// energy rate (the percentiles are exact), never the messages: a log file is
+/// summarised in memory that does not grow with the flight's truth or sensor data.
+/// `nav_count` is only counted.
+pub fn summarize_streams(
+    scenario: &Scenario,
+    truths: impl IntoIterator<Item = PlantTruth>,
+    estimates: impl IntoIterator<Item = ThermalEstimate>,
+    energy: impl IntoIterator<Item = EnergyRate>,
+    nav_count: u64,
+) -> RunSummary {
+    let mut truths = truths.into_iter().peekable();
+    let mut estimates = estimates.into_iter().peekable();
+    let mut energy = energy.into_iter().peekable();
+    let mut mass = None;
+    let mut first: Option<PlantTruth> = None;
+    let mut latest: Option<PlantTruth> = None;
+    let mut prop = 0.0;
+    let (mut n_truths, mut n_estimates, mut n_energy) = (0u64, 0u64, 0u64);
+    let mut scored = Vec::new();
+    let mut residuals: Vec<f64> = Vec::new();
+    loop {
+        let t_truth = truths.peek().map(|t| t.header.sim_time_ns);
+        let t_est = estimates.peek().map(|e| e.header.sim_time_ns);
+        let t_energy = energy.peek().map(|e| e.source_time_ns);
+        let other = t_est.into_iter().chain(t_energy).min();
+        // Truths first on equal times: a message is scored against the last truth at
+        // or before its time.
+        if let Some(tt) = t_truth
+            && other.is_none_or(|o| tt <= o)
+        {
+            let t = truths.next().expect("peeked");
+            n_truths += 1;
+            if let Some(prev) = &latest {
+                let dt =
+                    (t.header.sim_time_ns.saturating_sub(prev.header.sim_time_ns)) as f64 * 1e-9;
+                prop += prev.power_w * dt;
+            }
+            if first.is_none() {
+                mass = Some(t.mass_kg)
+                    .filter(|m| *m > 0.0 && m.is_finite())
+                    .or(Some(scenario.aircraft.mass_kg));
+                first = Some(t);
+            }
+            latest = Some(t);
             continue;
-        };
-        let Some(th) = scored_thermal(e, t) else {
+        }
+        if t_est.is_some() && t_est == other {
+            let e = estimates.next().expect("peeked");
+            n_estimates += 1;
+            let (Some(t), Some(mass)) = (&latest, mass) else {
+                continue;
+            };
+            let Some(th) = scored_thermal(&e, t) else {
+                continue;
+            };
+            let s = Scored {
+                t_s: e.header.sim_time_s(),
+                loc_m: centre_error_m(&e, th),
+                strength_w: e.strength_w - mass * G_MPS2 * th.wc_mps,
+                strength_mps: e.strength_mps - th.wc_mps,
+                trust: e.trust,
+                r2_true_m: th.r2_m,
+            };
+            if s.loc_m.is_finite() && s.strength_w.is_finite() && s.strength_mps.is_finite() {
+                scored.push(s);
+            }
             continue;
-        };
-        scored.push(Scored {
-            t_s: e.header.sim_time_s(),
-            loc_m: centre_error_m(e, th),
-            strength_w: e.strength_w - mass * G_MPS2 * th.wc_mps,
-            strength_mps: e.strength_mps - th.wc_mps,
-            trust: e.trust,
-            r2_true_m: th.r2_m,
-        });
+        }
+        if t_energy.is_some() {
+            let e = energy.next().expect("peeked");
+            n_energy += 1;
+            if let Some(t) = latest
+                .as_ref()
+                .filter(|t| t.header.sim_time_ns == e.source_time_ns)
+            {
+                residuals.push(e.energy_rate_w - t.expected_energy_rate_w);
+            }
+            continue;
+        }
+        break;
     }
-    let scored: Vec<Scored> = scored
-        .into_iter()
-        .filter(|s| s.loc_m.is_finite() && s.strength_w.is_finite() && s.strength_mps.is_finite())
-        .collect();
+    let mass = mass.unwrap_or(scenario.aircraft.mass_kg);
 
     let window: Vec<&Scored> = scored
         .iter()
@@ -206,7 +282,7 @@ pub fn summarize(
         window.iter().filter(|s| s.loc_m < LOCK_RADIUS_M).count() as f64 / window.len() as f64
     });
 
-    let end_s = truths.last().map(|t| t.header.sim_time_s()).unwrap_or(0.0);
+    let end_s = latest.map(|t| t.header.sim_time_s()).unwrap_or(0.0);
     // Lock time: suffix counts of "inside" estimates.
     let mut lock_time_s = None;
     let mut inside_after = 0usize;
@@ -223,33 +299,15 @@ pub fn summarize(
         }
     }
 
-    let residuals: Vec<f64> = energy
-        .iter()
-        .filter_map(|e| {
-            truth_at(truths, e.source_time_ns)
-                .filter(|t| t.header.sim_time_ns == e.source_time_ns)
-                .map(|t| e.energy_rate_w - t.expected_energy_rate_w)
-        })
-        .collect();
-
     let threshold = scenario.filter.lock_trust;
     let (hi, lo): (Vec<&Scored>, Vec<&Scored>) = scored.iter().partition(|s| s.trust >= threshold);
     let mean_err = |v: &[&Scored]| {
         (!v.is_empty()).then(|| v.iter().map(|s| s.loc_m).sum::<f64>() / v.len() as f64)
     };
 
-    let climb = match (truths.first(), truths.last()) {
+    let climb = match (first, latest) {
         (Some(a), Some(b)) => {
             let de = b.total_energy_j - a.total_energy_j;
-            let mut prop = 0.0;
-            for w in truths.windows(2) {
-                let dt = (w[1]
-                    .header
-                    .sim_time_ns
-                    .saturating_sub(w[0].header.sim_time_ns)) as f64
-                    * 1e-9;
-                prop += w[0].power_w * dt;
-            }
             Climb {
                 start_altitude_m: finite(-a.position_ned_m[2]),
                 end_altitude_m: finite(-b.position_ned_m[2]),
@@ -268,7 +326,7 @@ pub fn summarize(
         duration_s: end_s,
         end_reason: None,
         steady_state_start_s: scenario.steady_state_start_s,
-        estimates: estimates.len() as u64,
+        estimates: n_estimates,
         lock_time_s,
         locked: locked_fraction.map(|f| f >= LOCK_FRACTION),
         locked_fraction,
@@ -291,8 +349,9 @@ pub fn summarize(
         },
         climb,
         messages: Messages {
-            recorded: (truths.len() + estimates.len() + energy.len() + nav.len()) as u64,
+            recorded: n_truths + n_estimates + n_energy + nav_count,
             lost: 0,
+            undecodable: 0,
         },
         drawn: scenario.thermal_field.drawn.clone(),
     }
@@ -387,6 +446,9 @@ impl fmt::Display for RunSummary {
             "  messages             {} recorded, {} lost",
             self.messages.recorded, self.messages.lost
         )?;
+        if self.messages.undecodable > 0 {
+            write!(f, ", {} undecodable", self.messages.undecodable)?;
+        }
         if let Some(d) = &self.drawn {
             let list = |v: &[f64]| {
                 v.iter()

@@ -230,12 +230,13 @@ fn export_csv<W: Write>(
     topic: &str,
     out: &mut W,
 ) -> Result<ExportStats, ExportError> {
-    Ok(write_csv(log.raw_messages(topic), out)?)
+    Ok(write_csv(|| log.raw_messages(topic), out)?)
 }
 
-/// The CSV of `messages` (their JSON payloads) on `out`.
-fn write_csv<'a, W: Write>(
-    messages: impl Iterator<Item = &'a RawMessage>,
+/// The CSV of `messages` (their JSON payloads) on `out`. Two passes, so that only the
+/// column set is held, not the messages: the columns, then the rows.
+fn write_csv<W: Write, I: Iterator<Item = RawMessage>>(
+    mut messages: impl FnMut() -> I,
     out: &mut W,
 ) -> std::io::Result<ExportStats> {
     let mut stats = ExportStats::default();
@@ -247,14 +248,12 @@ fn write_csv<'a, W: Write>(
         .enumerate()
         .map(|(i, c)| (c.clone(), i))
         .collect();
-    let mut parsed = Vec::new();
-    for m in messages {
+    for m in messages() {
         let Ok(v) = serde_json::from_slice::<Ordered>(&m.data) else {
             stats.skipped += 1;
             continue;
         };
-        let rows = message_rows(&v);
-        for row in &rows {
+        for row in &message_rows(&v) {
             for (k, _) in row {
                 if !index.contains_key(k) {
                     index.insert(k.clone(), columns.len());
@@ -262,20 +261,26 @@ fn write_csv<'a, W: Write>(
                 }
             }
         }
-        parsed.push((m.log_time_ns, m.publish_time_ns, rows));
     }
     // The `csv` writer quotes only the fields that need it and ends rows in LF.
     let mut w = csv::Writer::from_writer(out);
     w.write_record(&columns).map_err(std::io::Error::from)?;
     let mut line = vec![String::new(); columns.len()];
-    for (log_ns, pub_ns, rows) in parsed {
+    for m in messages() {
+        let Ok(v) = serde_json::from_slice::<Ordered>(&m.data) else {
+            continue;
+        };
         stats.messages += 1;
-        for row in rows {
+        for row in message_rows(&v) {
             line.iter_mut().for_each(String::clear);
-            line[0] = log_ns.to_string();
-            line[1] = pub_ns.to_string();
+            line[0] = m.log_time_ns.to_string();
+            line[1] = m.publish_time_ns.to_string();
             for (k, v) in row {
-                line[index[&k]] = v;
+                // A column first seen in pass 2 (the file changed between the passes)
+                // is dropped rather than misplaced.
+                if let Some(&i) = index.get(&k) {
+                    line[i] = v;
+                }
             }
             w.write_record(&line).map_err(std::io::Error::from)?;
             stats.rows += 1;
@@ -303,7 +308,7 @@ mod tests {
         };
         let messages = [msg(7, text), msg(8, "plain"), msg(9, "cr\rhere")];
         let mut out = Vec::new();
-        let stats = write_csv(messages.iter(), &mut out).unwrap();
+        let stats = write_csv(|| messages.iter().cloned(), &mut out).unwrap();
         assert_eq!(stats.rows, 3);
         let csv = String::from_utf8(out).unwrap();
         assert_eq!(

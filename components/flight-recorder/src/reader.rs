@@ -7,11 +7,18 @@
 //! middle, unknown channels or a missing topic give a partial log and a warning in
 //! [`FlightLog::warnings`], never a panic. Only a file that is not MCAP at all (or
 //! cannot be read) is an error.
+//!
+//! Memory does not grow with the file: opening it walks it once and keeps only the
+//! channels, schemas, metadata and per-channel counts; every message iterator
+//! ([`FlightLog::messages`], [`FlightLog::raw_messages`]) walks the file again,
+//! holding one decoded chunk at a time.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::fmt;
+use std::io::Read;
 use std::marker::PhantomData;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader as SansIoReader, LinearReaderOptions};
@@ -122,82 +129,129 @@ pub struct TopicRead<T> {
     pub first_error: Option<DecodeError>,
 }
 
-/// A flight log read into memory.
+/// Where the file's bytes are: walked again by every message iterator.
+#[derive(Debug, Clone)]
+enum Source {
+    Memory(Arc<[u8]>),
+    File(PathBuf),
+}
+
+impl Default for Source {
+    fn default() -> Self {
+        Self::Memory(Arc::from(Vec::new()))
+    }
+}
+
+impl Source {
+    fn reader(&self) -> std::io::Result<Box<dyn Read>> {
+        Ok(match self {
+            Self::Memory(b) => Box::new(std::io::Cursor::new(b.clone())),
+            Self::File(p) => Box::new(std::io::BufReader::with_capacity(
+                1 << 16,
+                std::fs::File::open(p)?,
+            )),
+        })
+    }
+}
+
+/// A flight log: what the file holds (channels, counts, metadata), its messages read
+/// from the file on demand.
 #[derive(Debug, Clone, Default)]
 pub struct FlightLog {
     channels: Vec<ChannelInfo>,
-    messages: Vec<RawMessage>,
+    source: Source,
     metadata: BTreeMap<String, BTreeMap<String, String>>,
     warnings: Vec<String>,
     complete: bool,
     file_size: usize,
 }
 
+/// Bytes of the footer record (opcode, length, body) and the end magic.
+const FOOTER_AND_MAGIC: usize = 1 + 8 + 20 + 8;
+
 impl FlightLog {
-    /// Reads the whole file. Errors only if it cannot be read or is not MCAP.
+    /// Reads the file's structure (see the module docs: memory does not grow with the
+    /// file). Errors only if it cannot be read, is not a regular file, or is not MCAP.
     pub fn open(path: &Path) -> Result<Self, LogError> {
-        let bytes = std::fs::read(path).map_err(|e| LogError::Io(path.display().to_string(), e))?;
-        Self::from_bytes(&bytes)
+        let io = |e| LogError::Io(path.display().to_string(), e);
+        let meta = std::fs::metadata(path).map_err(io)?;
+        if !meta.is_file() {
+            return Err(LogError::NotMcap(format!(
+                "{} is not a regular file",
+                path.display()
+            )));
+        }
+        let size = usize::try_from(meta.len()).unwrap_or(usize::MAX);
+        let mut f = std::fs::File::open(path).map_err(io)?;
+        let mut head = Vec::with_capacity(mcap::MAGIC.len());
+        (&mut f)
+            .take(mcap::MAGIC.len() as u64)
+            .read_to_end(&mut head)
+            .map_err(io)?;
+        // The footer is read from the end of the file, after the magic it needs.
+        let mut tail = mcap::MAGIC.to_vec();
+        if size >= 2 * mcap::MAGIC.len() + FOOTER_AND_MAGIC {
+            use std::io::{Seek, SeekFrom};
+            f.seek(SeekFrom::End(-(FOOTER_AND_MAGIC as i64)))
+                .map_err(io)?;
+            f.read_to_end(&mut tail).map_err(io)?;
+        }
+        Self::walk(
+            &head,
+            size,
+            Source::File(path.to_path_buf()),
+            mcap::read::footer(&tail).is_ok(),
+        )
     }
 
     /// Reads an MCAP file held in memory (see the module docs for what is tolerated).
     pub fn from_bytes(buf: &[u8]) -> Result<Self, LogError> {
-        if buf.len() < mcap::MAGIC.len() || &buf[..mcap::MAGIC.len()] != mcap::MAGIC {
-            return Err(LogError::NotMcap(if buf.is_empty() {
+        let footer = mcap::read::footer(buf).is_ok();
+        Self::walk(buf, buf.len(), Source::Memory(Arc::from(buf)), footer)
+    }
+
+    fn walk(head: &[u8], size: usize, source: Source, footer: bool) -> Result<Self, LogError> {
+        if head.len() < mcap::MAGIC.len() || &head[..mcap::MAGIC.len()] != mcap::MAGIC {
+            return Err(LogError::NotMcap(if head.is_empty() {
                 "the file is empty".to_string()
             } else {
                 "it does not start with the MCAP magic bytes".to_string()
             }));
         }
         let mut log = FlightLog {
-            file_size: buf.len(),
+            file_size: size,
+            source,
             ..Default::default()
         };
         let mut acc = Accumulator::default();
+        let mut counts = Counts::default();
         let mut data_end = false;
-        let mut cut_off = false;
+        let mut cut_off = None;
         let mut bad_chunks = 0u64;
         let mut first_chunk_error = None;
-        // Top level: records whole, chunks not opened; every record length is bounded by
-        // the file's size.
-        let top = LinearReaderOptions::default()
-            .with_skip_end_magic(true)
-            .with_emit_chunks(true)
-            .with_record_length_limit(buf.len());
-        let walked = for_each_record(buf, top, |opcode, body| {
-            if opcode == op::CHUNK {
-                // A chunk is decoded on its own: a damaged one loses only itself.
-                match read_chunk(body) {
-                    Ok(staged) => acc.merge(staged),
-                    Err(e) => {
-                        first_chunk_error.get_or_insert(e);
-                        bad_chunks += 1;
-                    }
-                }
-                return true;
-            }
-            if opcode == op::DATA_END {
-                data_end = true;
-                return false;
-            }
-            // A record that does not parse is skipped like a damaged chunk.
-            match mcap::parse_record(opcode, body) {
-                Ok(r) => acc.take(r),
-                Err(e) => {
-                    first_chunk_error.get_or_insert(e.to_string());
+        let mut walker =
+            Walker::new(&log.source, size).map_err(|e| LogError::Io("the log".into(), e))?;
+        while let Some(step) = walker.next_step() {
+            match step {
+                // A chunk is decoded on its own: a damaged one loses only itself; a
+                // record that does not parse is skipped like a damaged chunk.
+                Step::Staged(Ok(staged)) => acc.absorb(staged, &mut counts),
+                Step::Staged(Err(e)) => {
+                    first_chunk_error.get_or_insert(e);
                     bad_chunks += 1;
                 }
+                Step::DataEnd => data_end = true,
+                Step::Cut(e) => cut_off = Some(e),
             }
-            true
-        });
-        if let Err(e) = walked {
-            cut_off = true;
+        }
+        if let Some(e) = &cut_off {
             log.warnings.push(format!(
                 "the file is cut off or damaged ({e}); kept the {} messages read before \
                  that point (was the recorder killed?)",
-                acc.messages.len()
+                counts.total
             ));
         }
+        let cut_off = cut_off.is_some();
         if bad_chunks > 0 {
             log.warnings.push(format!(
                 "{bad_chunks} damaged chunk(s) or record(s) skipped (first: {})",
@@ -205,7 +259,7 @@ impl FlightLog {
             ));
         }
         // Complete = the data section ended properly and the footer and end magic exist.
-        log.complete = data_end && mcap::read::footer(buf).is_ok();
+        log.complete = data_end && footer;
         if !data_end && !cut_off {
             log.warnings.push(
                 "the file ends without its summary (the recorder did not finish it: \
@@ -218,8 +272,19 @@ impl FlightLog {
                     .to_string(),
             );
         }
-        acc.finish(&mut log);
+        acc.finish(&mut log, counts);
         Ok(log)
+    }
+
+    /// Every message on one of `ids`, in file order, read from the file.
+    fn stream(&self, ids: Vec<u16>) -> RawStream {
+        let walker = Walker::new(&self.source, self.file_size);
+        RawStream {
+            open_error: walker.as_ref().err().map(|e| e.to_string()),
+            walker: walker.ok(),
+            pending: VecDeque::new(),
+            ids,
+        }
     }
 
     /// Channels in id order, with message counts and time ranges as read.
@@ -234,7 +299,7 @@ impl FlightLog {
 
     /// Messages read, all channels.
     pub fn message_count(&self) -> u64 {
-        self.messages.len() as u64
+        self.channels.iter().map(|c| c.message_count).sum()
     }
 
     /// Messages read on `topic` (all channels of that topic).
@@ -318,7 +383,8 @@ impl FlightLog {
         for c in &self.channels {
             report.per_topic.entry(c.topic.clone()).or_default();
         }
-        for m in &self.messages {
+        let all = self.channels.iter().map(|c| c.id).collect();
+        for m in self.stream(all) {
             let Some(c) = self.channel_by_id(m.channel_id) else {
                 continue;
             };
@@ -373,17 +439,15 @@ impl FlightLog {
         self.topic_count(topics::PLANT_TRUTH) > 0
     }
 
-    /// Messages of `topic` in file order.
-    pub fn raw_messages<'a>(&'a self, topic: &str) -> impl Iterator<Item = &'a RawMessage> + 'a {
+    /// Messages of `topic` in file order (read from the file as iterated).
+    pub fn raw_messages(&self, topic: &str) -> impl Iterator<Item = RawMessage> + use<> {
         let ids: Vec<u16> = self
             .channels
             .iter()
             .filter(|c| c.topic == topic)
             .map(|c| c.id)
             .collect();
-        self.messages
-            .iter()
-            .filter(move |m| ids.contains(&m.channel_id))
+        self.stream(ids)
     }
 
     /// The channel of a raw message.
@@ -393,16 +457,16 @@ impl FlightLog {
 
     /// Typed messages of `T`'s topic in file order, with their record times.
     pub fn messages<T: Recordable>(&self) -> Messages<'_, T> {
-        let ids = self
+        let ids: Vec<(u16, bool)> = self
             .channels
             .iter()
             .filter(|c| c.topic == T::TOPIC)
             .map(|c| (c.id, c.message_encoding == "json"))
             .collect();
         Messages {
-            log: self,
+            stream: self.stream(ids.iter().map(|i| i.0).collect()),
             ids,
-            next: 0,
+            _log: PhantomData,
             _t: PhantomData,
         }
     }
@@ -437,10 +501,10 @@ impl FlightLog {
 
 /// Iterator of [`FlightLog::messages`].
 pub struct Messages<'a, T> {
-    log: &'a FlightLog,
+    stream: RawStream,
     /// Channel ids of the topic, and whether each is JSON.
     ids: Vec<(u16, bool)>,
-    next: usize,
+    _log: PhantomData<&'a FlightLog>,
     _t: PhantomData<T>,
 }
 
@@ -448,8 +512,14 @@ impl<T: Recordable> Iterator for Messages<'_, T> {
     type Item = Result<Stamped<T>, DecodeError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        while let Some(m) = self.log.messages.get(self.next) {
-            self.next += 1;
+        if let Some(e) = self.stream.open_error.take() {
+            return Some(Err(DecodeError {
+                topic: T::TOPIC.to_string(),
+                log_time_ns: 0,
+                reason: format!("cannot read the file again: {e}"),
+            }));
+        }
+        for m in self.stream.by_ref() {
             let Some(&(_, json)) = self.ids.iter().find(|(id, _)| *id == m.channel_id) else {
                 continue;
             };
@@ -465,16 +535,143 @@ impl<T: Recordable> Iterator for Messages<'_, T> {
             }
             return Some(
                 serde_json::from_slice::<T>(&m.data)
+                    .map_err(|e| e.to_string())
+                    .and_then(|msg| msg.check().map(|()| msg))
                     .map(|msg| Stamped {
                         log_time_ns: m.log_time_ns,
                         publish_time_ns: m.publish_time_ns,
                         msg,
                     })
-                    .map_err(|e| err(e.to_string())),
+                    .map_err(err),
             );
         }
         None
     }
+}
+
+/// Messages of some channels in file order, one decoded chunk held at a time.
+struct RawStream {
+    walker: Option<Walker>,
+    /// Why the file could not be opened again (reported once by [`Messages`]).
+    open_error: Option<String>,
+    pending: VecDeque<RawMessage>,
+    ids: Vec<u16>,
+}
+
+impl Iterator for RawStream {
+    type Item = RawMessage;
+
+    fn next(&mut self) -> Option<RawMessage> {
+        loop {
+            if let Some(m) = self.pending.pop_front() {
+                return Some(m);
+            }
+            let walker = self.walker.as_mut()?;
+            match walker.next_step()? {
+                Step::Staged(Ok(acc)) => {
+                    let ids = &self.ids;
+                    self.pending.extend(
+                        acc.messages
+                            .into_iter()
+                            .filter(|m| ids.contains(&m.channel_id)),
+                    );
+                }
+                Step::Staged(Err(_)) => {}
+                Step::DataEnd | Step::Cut(_) => return None,
+            }
+        }
+    }
+}
+
+/// One step of the top-level walk.
+enum Step {
+    /// The records of one chunk, or one record outside chunks (`Err`: damaged).
+    Staged(Result<Accumulator, String>),
+    /// The data section ended.
+    DataEnd,
+    /// The file is cut off or damaged here; the walk is over.
+    Cut(String),
+}
+
+/// The top-level walk over a file: records whole, chunks decoded one at a time; every
+/// record length is bounded by the file's size.
+struct Walker {
+    input: Box<dyn Read>,
+    reader: SansIoReader,
+    over: bool,
+}
+
+impl Walker {
+    fn new(source: &Source, size: usize) -> std::io::Result<Self> {
+        let opts = LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_emit_chunks(true)
+            .with_record_length_limit(size);
+        Ok(Self {
+            input: source.reader()?,
+            reader: SansIoReader::new_with_options(opts),
+            over: false,
+        })
+    }
+
+    fn next_step(&mut self) -> Option<Step> {
+        while !self.over {
+            let ev = match self.reader.next_event() {
+                None => {
+                    self.over = true;
+                    return None;
+                }
+                Some(Err(e)) => {
+                    self.over = true;
+                    return Some(Step::Cut(e.to_string()));
+                }
+                Some(Ok(ev)) => ev,
+            };
+            match ev {
+                LinearReadEvent::ReadRequest(need) => {
+                    let buf = self.reader.insert(need);
+                    let read = loop {
+                        match self.input.read(buf) {
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                            r => break r,
+                        }
+                    };
+                    match read {
+                        Ok(n) => self.reader.notify_read(n),
+                        Err(e) => {
+                            self.over = true;
+                            return Some(Step::Cut(e.to_string()));
+                        }
+                    }
+                }
+                LinearReadEvent::Record { data, opcode } => {
+                    if opcode == op::CHUNK {
+                        return Some(Step::Staged(read_chunk(data)));
+                    }
+                    if opcode == op::DATA_END {
+                        self.over = true;
+                        return Some(Step::DataEnd);
+                    }
+                    let mut acc = Accumulator::default();
+                    return Some(Step::Staged(
+                        mcap::parse_record(opcode, data)
+                            .map(|r| acc.take(r))
+                            .map(|()| acc)
+                            .map_err(|e| e.to_string()),
+                    ));
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Messages counted per channel by the first walk.
+#[derive(Default)]
+struct Counts {
+    total: u64,
+    /// Count, first and last log time per channel id.
+    per_channel: BTreeMap<u16, (u64, u64, u64)>,
 }
 
 /// Feeds `buf` to a sans-io MCAP reader and calls `f(opcode, body)` per record until
@@ -621,18 +818,24 @@ impl Accumulator {
         }
     }
 
-    fn merge(&mut self, o: Accumulator) {
+    /// Keeps `o`'s schemas, channels and metadata; counts its messages.
+    fn absorb(&mut self, o: Accumulator, counts: &mut Counts) {
         for (k, v) in o.schemas {
             self.schemas.entry(k).or_insert(v);
         }
         for (k, v) in o.channels {
             self.channels.entry(k).or_insert(v);
         }
-        self.messages.extend(o.messages);
+        for m in o.messages {
+            counts.total += 1;
+            let t = m.log_time_ns;
+            let e = counts.per_channel.entry(m.channel_id).or_insert((0, t, t));
+            *e = (e.0 + 1, e.1.min(t), e.2.max(t));
+        }
         self.metadata.extend(o.metadata);
     }
 
-    fn finish(self, log: &mut FlightLog) {
+    fn finish(self, log: &mut FlightLog, counts: Counts) {
         let mut infos: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
         for (id, c) in &self.channels {
             let schema = self.schemas.get(&c.schema_id);
@@ -658,22 +861,14 @@ impl Accumulator {
             );
         }
         let mut orphans = 0u64;
-        let mut messages = Vec::with_capacity(self.messages.len());
-        for m in self.messages {
-            let Some(c) = infos.get_mut(&m.channel_id) else {
-                orphans += 1;
+        for (id, (n, first, last)) in counts.per_channel {
+            let Some(c) = infos.get_mut(&id) else {
+                orphans += n;
                 continue;
             };
-            c.message_count += 1;
-            c.first_log_time_ns = Some(
-                c.first_log_time_ns
-                    .map_or(m.log_time_ns, |t| t.min(m.log_time_ns)),
-            );
-            c.last_log_time_ns = Some(
-                c.last_log_time_ns
-                    .map_or(m.log_time_ns, |t| t.max(m.log_time_ns)),
-            );
-            messages.push(m);
+            c.message_count = n;
+            c.first_log_time_ns = Some(first);
+            c.last_log_time_ns = Some(last);
         }
         if orphans > 0 {
             log.warnings.push(format!(
@@ -684,6 +879,5 @@ impl Accumulator {
             log.metadata.insert(name, m);
         }
         log.channels = infos.into_values().collect();
-        log.messages = messages;
     }
 }

@@ -25,6 +25,24 @@ pub trait Recordable: Serialize + DeserializeOwned + JsonSchema {
     fn publisher_key(&self) -> u32 {
         0
     }
+    /// Whether the decoded values are plausible (a reader counts an implausible message
+    /// as undecodable, naming the value): ranges the producer guarantees.
+    fn check(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// Largest plausible magnitude of a position or a strength in a log, m or W (10 000 km).
+pub const MAX_PLAUSIBLE: f64 = 1e7;
+
+fn plausible(name: &str, v: f64) -> Result<(), String> {
+    if v.is_finite() && v.abs() <= MAX_PLAUSIBLE {
+        Ok(())
+    } else {
+        Err(format!(
+            "implausible {name} = {v:e} (|value| > {MAX_PLAUSIBLE:e} or not finite)"
+        ))
+    }
 }
 
 macro_rules! recordable {
@@ -40,13 +58,52 @@ macro_rules! recordable {
 }
 
 recordable! {
-    PlantTruth => topics::PLANT_TRUTH, "updraft.PlantTruth";
     NavState => topics::NAV_STATE, "updraft.NavState";
     AirData => topics::AIR_DATA, "updraft.AirData";
     EnergyRate => topics::ENERGY_RATE, "updraft.EnergyRate";
-    ThermalEstimate => topics::THERMAL_ESTIMATE, "updraft.ThermalEstimate";
     GuidanceCommand => topics::GUIDANCE_COMMAND, "updraft.GuidanceCommand";
     ParticleCloud => topics::PARTICLE_CLOUD, "updraft.ParticleCloud";
+}
+
+impl Recordable for PlantTruth {
+    const TOPIC: &'static str = topics::PLANT_TRUTH;
+    const SCHEMA_NAME: &'static str = "updraft.PlantTruth";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), String> {
+        for (i, v) in self.position_ned_m.iter().enumerate() {
+            plausible(&format!("position_ned_m[{i}]"), *v)?;
+        }
+        Ok(())
+    }
+}
+
+impl Recordable for ThermalEstimate {
+    const TOPIC: &'static str = topics::THERMAL_ESTIMATE;
+    const SCHEMA_NAME: &'static str = "updraft.ThermalEstimate";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), String> {
+        if !(0.0..=1.0).contains(&self.trust) {
+            return Err(format!(
+                "implausible trust = {} (outside [0, 1])",
+                self.trust
+            ));
+        }
+        // A diverged estimator may publish a non-finite state (the summary skips it);
+        // a finite absurd one is a damaged or foreign message.
+        for (i, v) in self.state_mean.iter().enumerate() {
+            if v.is_finite() {
+                plausible(&format!("state_mean[{i}]"), *v)?;
+            }
+        }
+        if self.strength_w.is_finite() {
+            plausible("strength_w", self.strength_w)?;
+        }
+        Ok(())
+    }
 }
 
 impl Recordable for Health {
