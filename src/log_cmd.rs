@@ -80,10 +80,18 @@ pub fn run(cmd: LogCommand) -> CliResult {
     match cmd {
         LogCommand::Info { file, scenario } => {
             let log = open(&file)?;
-            Ok(out::print(info_text(&log, &file, scenario))?)
+            let text = info_text(&log, &file, scenario);
+            if log.message_count() == 0 {
+                out::print(text)?;
+                return Err(format!("{} holds no readable message", file.display()).into());
+            }
+            Ok(out::print(text)?)
         }
         LogCommand::Summary { file, json } => {
             let log = open(&file)?;
+            if log.message_count() == 0 {
+                return Err(format!("{} holds no readable message", file.display()).into());
+            }
             let s = log_summary(&log);
             if json {
                 out::println(serde_json::to_string_pretty(&s.to_json())?)?;
@@ -271,6 +279,11 @@ pub fn info_text(log: &FlightLog, file: &Path, full_scenario: bool) -> String {
     if !expected.is_empty() {
         line(format!("missing topics: {}", expected.join(", ")));
     }
+    for (topic, n, first) in undecodable(log) {
+        line(format!(
+            "undecodable {n} {topic} message(s) (not decoded or implausible; first: {first})"
+        ));
+    }
     line(String::new());
     match log.losses() {
         Ok(l) => {
@@ -319,6 +332,36 @@ pub struct FileSummary {
     /// Per topic: messages that did not decode or were implausible, and the first
     /// reason.
     pub undecodable: Vec<(&'static str, u64, String)>,
+}
+
+/// Per recorded topic: messages that do not decode into their type or fail its
+/// plausibility checks, and the first reason (topics with none left out).
+pub fn undecodable(log: &FlightLog) -> Vec<(&'static str, u64, String)> {
+    fn count<T: Recordable>(log: &FlightLog) -> Option<(&'static str, u64, String)> {
+        let r = log.read_errors::<T>();
+        (r.0 > 0).then(|| {
+            (
+                T::TOPIC,
+                r.0,
+                r.1.map_or_else(String::new, |e| e.to_string()),
+            )
+        })
+    }
+    use updraft_flight_recorder::ParticleCloud;
+    use updraft_interfaces::{AirData, GuidanceCommand, Health};
+    [
+        count::<PlantTruth>(log),
+        count::<NavState>(log),
+        count::<AirData>(log),
+        count::<EnergyRate>(log),
+        count::<ThermalEstimate>(log),
+        count::<ParticleCloud>(log),
+        count::<GuidanceCommand>(log),
+        count::<Health>(log),
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// Decoded messages of `T`'s topic in file order; failures counted in `bad`.
@@ -417,10 +460,12 @@ pub struct LogSummary {
 /// Computes the summary of a log (see [`LogSummary`]).
 pub fn log_summary(log: &FlightLog) -> LogSummary {
     let mut notes = Vec::new();
+    let mut recorded = true;
     let scenario = log.scenario().unwrap_or_else(|e| {
         notes.push(format!(
             "{e}; the default scenario's windows and thresholds are used"
         ));
+        recorded = false;
         Scenario::default()
     });
     let update = RefCell::new(Vec::new());
@@ -428,6 +473,11 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
         update.borrow_mut().push(e.update_time_us * 1e-3)
     });
     let mut summary = file.summary;
+    if !recorded {
+        // Not the default scenario's run: say so rather than print its name and seed.
+        summary.scenario = "(not recorded)".into();
+        summary.seed = 0;
+    }
     let truth_present = file.truths > 0;
     if !truth_present {
         notes.push(

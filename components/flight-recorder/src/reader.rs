@@ -479,6 +479,18 @@ impl FlightLog {
         v
     }
 
+    /// How many messages of `T`'s topic do not decode (or are implausible), and the
+    /// first error; the messages are not kept.
+    pub fn read_errors<T: Recordable>(&self) -> (u64, Option<DecodeError>) {
+        let mut n = 0;
+        let mut first = None;
+        for e in self.messages::<T>().filter_map(Result::err) {
+            n += 1;
+            first.get_or_insert(e);
+        }
+        (n, first)
+    }
+
     /// All messages of `T`'s topic that decode; counts those that do not.
     pub fn read_all<T: Recordable>(&self) -> TopicRead<T> {
         let mut out = TopicRead {
