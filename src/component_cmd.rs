@@ -51,6 +51,12 @@ pub struct ComponentArgs {
     /// thermal-estimator: particles kept in the decimated cloud.
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_PARTICLES)]
     pub cloud_particles: usize,
+    #[command(flatten)]
+    pub mavlink: crate::mavlink_args::MavlinkArgs,
+    /// mavlink-bridge: the autopilot is sim-plant's simulated one (the plant keeps the
+    /// clock; `updraft run --mavlink-loopback`).
+    #[arg(long)]
+    pub mavlink_loopback: bool,
 }
 
 /// Runs the component; its exit status is one of [`EXIT_STATUS_HELP`].
@@ -65,6 +71,7 @@ pub fn run(args: ComponentArgs) -> CliResult<ExitCode> {
         out: args.out,
         cloud_hz: args.cloud_hz,
         cloud_particles: args.cloud_particles,
+        mavlink: args.mavlink.options(args.mavlink_loopback),
     };
     Ok(match process::run(name, &cfg)? {
         Ending::Completed => ExitCode::SUCCESS,

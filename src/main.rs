@@ -19,6 +19,7 @@ mod bench_cmd;
 mod campaign_cmd;
 mod component_cmd;
 mod log_cmd;
+mod mavlink_args;
 mod model_cmd;
 mod process;
 mod progress;

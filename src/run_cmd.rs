@@ -80,6 +80,33 @@ pub struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub mavlink: crate::mavlink_args::MavlinkArgs,
+    /// The whole bench with the MAVLink path in the loop: sim-plant speaks MAVLink as
+    /// a simulated autopilot over a local UDP pair to the mavlink-bridge, which takes
+    /// sensor-bridge's place.
+    #[arg(long, conflicts_with = "mavlink")]
+    pub mavlink_loopback: bool,
+}
+
+impl RunArgs {
+    /// The processes this run starts: the bench, or with MAVLink the bridge in place
+    /// of sensor-bridge (loopback) or of sim-plant and sensor-bridge (live).
+    pub fn processes(&self) -> Vec<ComponentId> {
+        let live = self.mavlink.mavlink.is_some();
+        let mut v: Vec<ComponentId> = ComponentId::ALL
+            .into_iter()
+            .filter(|c| match c {
+                ComponentId::SensorBridge => !live && !self.mavlink_loopback,
+                ComponentId::SimPlant => !live,
+                _ => true,
+            })
+            .collect();
+        if live || self.mavlink_loopback {
+            v.insert(usize::from(!live), ComponentId::MavlinkBridge);
+        }
+        v
+    }
 }
 
 /// The children, killed and reaped on drop whatever happens.
@@ -207,7 +234,12 @@ impl Observer {
     }
 }
 
-fn spawn(id: ComponentId, args: &RunArgs, scenario_file: &std::path::Path) -> CliResult<Child> {
+fn spawn(
+    id: ComponentId,
+    args: &RunArgs,
+    scenario_file: &std::path::Path,
+    loopback_port: Option<u16>,
+) -> CliResult<Child> {
     let exe = std::env::current_exe()?;
     let mut cmd = Command::new(exe);
     cmd.arg("component")
@@ -226,6 +258,22 @@ fn spawn(id: ComponentId, args: &RunArgs, scenario_file: &std::path::Path) -> Cl
         }
         ComponentId::ThermalEstimator => {
             cmd.arg("--cloud-hz").arg(args.cloud_hz.to_string());
+        }
+        ComponentId::MavlinkBridge => {
+            match (&args.mavlink.mavlink, loopback_port) {
+                (Some(a), _) => cmd.arg("--mavlink").arg(a.to_string()),
+                (None, Some(p)) => cmd
+                    .arg("--mavlink")
+                    .arg(format!("udpin:127.0.0.1:{p}"))
+                    .arg("--mavlink-loopback"),
+                (None, None) => return Err("the mavlink-bridge needs an address".into()),
+            };
+            cmd.args(args.mavlink.child_flags());
+        }
+        ComponentId::SimPlant => {
+            if let Some(p) = loopback_port {
+                cmd.arg("--mavlink").arg(format!("udpout:127.0.0.1:{p}"));
+            }
         }
         _ => {}
     }
@@ -293,8 +341,16 @@ fn supervise(
     let realtime = args.clock == ClockMode::Realtime;
     let wake = bus.wake_listener(updraft_runtime::LAUNCHER)?;
     let mut children = Children { procs: Vec::new() };
-    for id in ComponentId::ALL {
-        let child = spawn(id, args, scenario_file)?;
+    let processes = args.processes();
+    // The loopback's UDP port: a free one, taken from the system.
+    let loopback_port = if args.mavlink_loopback {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0")?;
+        Some(s.local_addr()?.port())
+    } else {
+        None
+    };
+    for id in processes.iter().copied() {
+        let child = spawn(id, args, scenario_file, loopback_port)?;
         eprintln!("updraft run: started {id} (pid {})", child.id());
         children.procs.push((id, child, None));
     }
@@ -334,10 +390,7 @@ fn supervise(
                 if waiting.is_empty() {
                     connected_at = Some(Instant::now());
                     progress.start();
-                    eprintln!(
-                        "updraft run: all {} components connected",
-                        ComponentId::ALL.len()
-                    );
+                    eprintln!("updraft run: all {} components connected", processes.len());
                 } else if start.elapsed() > CONNECT_TIMEOUT && stopping_since.is_none() {
                     let names: Vec<&str> = waiting.iter().map(|c| c.name()).collect();
                     failures.push(format!(
@@ -422,7 +475,7 @@ fn supervise(
     eprintln!(
         "  bench                {} clock, {} processes, {sim_s:.1} s of sim in {wall_s:.2} s wall ({:.0}x real time)",
         args.clock,
-        ComponentId::ALL.len(),
+        processes.len(),
         sim_s / wall_s.max(1e-9)
     );
     if realtime && figures.ticks_seen > 0 {

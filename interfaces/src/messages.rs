@@ -334,6 +334,9 @@ pub mod component_code {
     pub const THERMAL_ESTIMATOR: u32 = 3;
     pub const SOARING_GUIDANCE: u32 = 4;
     pub const FLIGHT_RECORDER: u32 = 5;
+    /// The MAVLink bridge process (its Health and acks carry the codes of the roles it
+    /// stands in for: sensor-bridge, and sim-plant with a live autopilot).
+    pub const MAVLINK_BRIDGE: u32 = 6;
 }
 
 /// A component's health, once per second of sim time.

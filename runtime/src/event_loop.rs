@@ -103,6 +103,8 @@ impl Signal {
 /// A process's event loop around its wake-up listener.
 pub struct EventLoop {
     wake: Wake,
+    /// More wake-up services this process listens on (see [`Self::also_on`]).
+    extra: Vec<Wake>,
     parent: u32,
 }
 
@@ -110,8 +112,16 @@ impl EventLoop {
     pub fn new(wake: Wake) -> Self {
         Self {
             wake,
+            extra: Vec::new(),
             parent: std::os::unix::process::parent_id(),
         }
+    }
+
+    /// Also wakes on `wake` (another process's wake-up service this one listens to
+    /// beside its own: the MAVLink bridge hears what wakes the plant it stands in for).
+    pub fn also_on(mut self, wake: Wake) -> Self {
+        self.extra.push(wake);
+        self
     }
 
     /// Runs `step` at the start and after every wake-up until it says
@@ -126,6 +136,12 @@ impl EventLoop {
         let guard = waitset
             .attach_notification(&self.wake.listener)
             .map_err(|e| RuntimeError::Ipc(format!("cannot attach the listener: {e:?}")))?;
+        let extra_guards = self
+            .extra
+            .iter()
+            .map(|w| waitset.attach_notification(&w.listener))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| RuntimeError::Ipc(format!("cannot attach a listener: {e:?}")))?;
         let mut flow = step(Wakeup::Start)?;
         loop {
             let timeout = match flow {
@@ -158,6 +174,20 @@ impl EventLoop {
                                     _ => {}
                                 }
                             }) {
+                                listen_err = Some(e);
+                            }
+                        }
+                        for (g, w) in extra_guards.iter().zip(&self.extra) {
+                            if id.has_event_from(g)
+                                && let Err(e) = w.listener.try_wait(|ev| {
+                                    notified = true;
+                                    match ev.id.as_value() {
+                                        wake_id::READY => ready = true,
+                                        wake_id::SHUTDOWN => shutdown = true,
+                                        _ => {}
+                                    }
+                                })
+                            {
                                 listen_err = Some(e);
                             }
                         }

@@ -31,6 +31,25 @@ pub struct ProcessConfig {
     pub cloud_hz: f64,
     /// Particles kept in the decimated cloud.
     pub cloud_particles: usize,
+    /// MAVLink: the mavlink-bridge's link, or sim-plant's simulated autopilot.
+    pub mavlink: MavlinkOptions,
+}
+
+/// MAVLink options of a process (companion-computer mode and its loopback).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MavlinkOptions {
+    /// mavlink-bridge: the autopilot's connection (`udpin:ADDR:PORT`, `udpout:…`,
+    /// `tcpout:…`, `tcpin:…`, `serial:DEVICE:BAUD`); sim-plant: where its simulated
+    /// autopilot sends telemetry (`udpout:HOST:PORT`). `None`: no MAVLink.
+    pub address: Option<String>,
+    /// mavlink-bridge: send the guidance as GUIDED-mode commands (else estimates only).
+    pub command: bool,
+    /// mavlink-bridge: the autopilot is sim-plant's (the plant keeps the clock).
+    pub loopback: bool,
+    /// mavlink-bridge: the autopilot's system id (`None`: the first autopilot heard).
+    pub system: Option<u8>,
+    /// mavlink-bridge: propulsion power per battery power V·I (`None`: 1).
+    pub propulsive_efficiency: Option<f64>,
 }
 
 /// How a process ended, for its exit status.

@@ -10,6 +10,7 @@
 pub mod energy;
 pub mod estimator;
 pub mod guidance;
+pub mod mavlink;
 pub mod plant;
 pub mod recorder;
 pub mod sensor;
@@ -30,5 +31,6 @@ pub fn run(id: ComponentId, cfg: &ProcessConfig) -> Result<Ending, RuntimeError>
         ComponentId::ThermalEstimator => estimator::run(cfg),
         ComponentId::SoaringGuidance => guidance::run(cfg),
         ComponentId::FlightRecorder => recorder::run(cfg),
+        ComponentId::MavlinkBridge => mavlink::run(cfg),
     }
 }

@@ -29,6 +29,7 @@ use updraft_runtime::{
 };
 use updraft_sim_plant::Plant;
 
+use crate::process::mavlink::AutopilotLink;
 use updraft_runtime::shell::{Ending, ProcessConfig, open_bus};
 
 /// Realtime: a tick is on time if it started less than this late.
@@ -74,6 +75,8 @@ struct PlantShell {
     recorder_poked_for: Option<u64>,
     /// Realtime: the tick deadlines' redundant wake-up.
     timer: Option<TickTimer>,
+    /// Loopback: the simulated autopilot that sends each tick over MAVLink.
+    autopilot: Option<AutopilotLink>,
 }
 
 impl PlantShell {
@@ -163,6 +166,10 @@ impl PlantShell {
             lateness_ns,
             u32::from(on_time),
         )?;
+        // After the ack: the bridge handles the tick once both are in.
+        if let Some(a) = &mut self.autopilot {
+            a.tick(&truth);
+        }
         self.last_sim_ns = truth.header.sim_time_ns;
         self.next += 1;
         self.end = self.core.ended().map(RunEnd::code);
@@ -344,6 +351,10 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         last_sim_ns: 0,
         recorder_poked_for: None,
         timer: None,
+        autopilot: match &cfg.mavlink.address {
+            Some(a) => Some(AutopilotLink::open(a, s)?),
+            None => None,
+        },
     };
     let wake = bus.wake_listener(me.name())?;
     if cfg.clock == ClockMode::Realtime {
@@ -364,7 +375,11 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
     bus.waker(updraft_runtime::LAUNCHER)?
         .notify(wake_id::READY)?;
     let event_loop = EventLoop::new(wake);
-    let exit = event_loop.run(|w| shell.step(w))?;
+    let exit = event_loop.run(|w| shell.step(w));
+    if let Some(a) = &mut shell.autopilot {
+        a.print_summary();
+    }
+    let exit = exit?;
     match exit {
         Exit::Done => Ok(Ending::Completed),
         other => {

@@ -12,7 +12,7 @@
 //! | `alpha_rad` | AOA_SSA.AOA (deg, ardupilotmega) | to rad; fallback: the lift model `CL/CLα`, `CL = m g cos γ / (q S cos φ)` |
 //! | `body_x_accel_mps2` | HIGHRES_IMU.xacc (m/s², body x specific force) | as is; fallback SCALED_IMU.xacc (mG), then `dVa/dt` from successive airspeeds |
 //! | `power_w` | SYS_STATUS voltage_battery (mV) × current_battery (cA) × `propulsive_efficiency` | fallback VFR_HUD.throttle (%) × `aircraft.max_power_w`, then 0 (gliding) |
-//! | `drag_n` | (no message) | the scenario's polar at `L = m g cos γ / cos φ`, `γ = θ − α` |
+//! | `drag_n` | (no message) | the scenario's polar at `L = m g cos γ / cos φ`, γ from θ, α, φ ([`flight_path_angle`]) |
 //!
 //! Each fallback in use is a bit of [`degradation`] (reported in Health as state
 //! degraded, and named once on the bridge's standard error): the Ėa is then noisier
@@ -307,6 +307,16 @@ pub struct MavlinkBridge {
 pub const MAX_LOITER_RADIUS_M: f64 = 2000.0;
 /// Smallest loiter radius sent (0 is "the autopilot's default"), m.
 pub const MIN_LOITER_RADIUS_M: f64 = 10.0;
+
+/// The air-relative flight-path angle γ of coordinated flight (no sideslip) from
+/// pitch θ, angle of attack α and bank φ: `sin θ = cos α sin γ + sin α cos φ cos γ`,
+/// solved for γ (`θ − α` wings level).
+pub fn flight_path_angle(theta: f64, alpha: f64, phi: f64) -> f64 {
+    let (sa, ca) = alpha.sin_cos();
+    let b = sa * phi.cos();
+    let amp = ca.hypot(b);
+    (theta.sin() / amp).clamp(-1.0, 1.0).asin() - b.atan2(ca)
+}
 
 impl MavlinkBridge {
     /// Builds the core: the aircraft (mass, polar, power) and the tick rate from the
@@ -709,7 +719,7 @@ impl MavlinkBridge {
                     cl / self.cl_alpha_per_rad
                 }
             };
-            let gamma = theta - alpha;
+            let gamma = flight_path_angle(theta, alpha, phi);
             let accel = match (
                 self.accel_highres.fresh(now, stale),
                 self.accel_scaled.fresh(now, stale),
@@ -845,7 +855,8 @@ impl MavlinkBridge {
     }
 
     /// The guidance's intent as GUIDED-mode commands (see the module docs); `now_ns`
-    /// is the caller's monotonic time for the rate limit. Returns how many frames
+    /// is the time of the rate limit: the telemetry's ([`Self::telemetry_time_ns`]),
+    /// so a faster-than-real-time loopback commands at the same sim-time rate. Returns how many frames
     /// were queued.
     pub fn command(&mut self, now_ns: u64, c: &GuidanceCommand) -> usize {
         if !self.cfg.command || self.link != LinkState::Up {

@@ -8,16 +8,19 @@
 //!   accounting.
 //! - [`autopilot`]: the simulated autopilot of the loopback bench (the bench's sensor
 //!   messages as an ArduPlane would send them; what comes back checked).
+//! - [`address`]: the connection strings (`udpin:…`, `serial:DEVICE:BAUD`, …).
 //! - [`frame`]: MAVLink 1/2 framing with every refused packet counted.
 //! - [`geo`]: local north/east ↔ latitude/longitude.
 //!
 //! Sockets, threads and clocks live in the `updraft` binary (`src/process/mavlink.rs`).
 
+pub mod address;
 pub mod autopilot;
 pub mod bridge;
 pub mod frame;
 pub mod geo;
 
+pub use address::Address;
 pub use bridge::{
     BridgeConfig, BridgeOutput, BridgeStats, LinkState, LiveTick, MavlinkBridge, degradation,
 };

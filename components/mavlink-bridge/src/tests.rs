@@ -104,7 +104,8 @@ fn the_simulated_autopilot_round_trips_every_field_to_mavlink_precision() {
         // Drag from the scenario's polar at L = m g cos(θ − α) / cos φ.
         let s = Scenario::default();
         let af = airframe(&s);
-        let lift = af.weight_n() * (0.05f64 - 0.09).cos() / 0.3f64.cos();
+        let gamma = crate::bridge::flight_path_angle(0.05, 0.09, 0.3);
+        let lift = af.weight_n() * gamma.cos() / 0.3f64.cos();
         assert!((a.drag_n - af.drag_n(12.3, lift)).abs() < 1e-5);
         assert_eq!(b.degradation(), 0);
     }
@@ -436,4 +437,19 @@ fn the_stream_requests_and_heartbeat_go_out_until_telemetry_flows() {
     // Half a second later: nothing due.
     b.poll(500 * MS);
     assert!(b.take_outbox().is_empty());
+}
+
+#[test]
+fn the_flight_path_angle_inverts_the_pitch_of_coordinated_flight() {
+    for (gamma, alpha, phi) in [
+        (0.0f64, 0.08f64, 0.0f64),
+        (-0.06, 0.1, 0.7),
+        (0.1, 0.05, -0.4),
+    ] {
+        let theta = (alpha.cos() * gamma.sin() + alpha.sin() * gamma.cos() * phi.cos()).asin();
+        let back = crate::bridge::flight_path_angle(theta, alpha, phi);
+        assert!((back - gamma).abs() < 1e-12, "{gamma} {back}");
+    }
+    // Wings level it is θ − α.
+    assert!((crate::bridge::flight_path_angle(0.05, 0.09, 0.0) + 0.04).abs() < 1e-12);
 }

@@ -1,0 +1,857 @@
+//! The mavlink-bridge process: the `updraft_mavlink_bridge` core between a MAVLink link
+//! and the bus, in place of sensor-bridge (and of sim-plant with a live autopilot).
+//!
+//! - Live (`updraft run --mavlink ADDR`): the telemetry is the clock. Each ATTITUDE
+//!   closes its tick; the bridge publishes the tick's acks as sim-plant (no truth) and
+//!   as sensor-bridge (the tick's `NavState` and `AirData`), so energy-estimator, the
+//!   estimator, guidance and the recorder run unchanged. It holds ticks back while the
+//!   bench has not handled tick `k − d` (the plant's latency barrier) and ends the run
+//!   at the scenario's duration of telemetry time, or on Ctrl-C.
+//! - Loopback (`--mavlink-loopback`): sim-plant keeps the clock and speaks MAVLink as a
+//!   simulated autopilot; the bridge handles tick `k` once the plant has acknowledged
+//!   it and the tick's telemetry (its SYSTEM_TIME marker) has arrived over UDP.
+//!
+//! Either way it sends each estimate back as NAMED_VALUE_FLOAT, the guidance as GUIDED
+//! commands when the operator allowed it, a heartbeat every second, and reports the
+//! link, the fallbacks in use and the refused packets in its Health (state degraded)
+//! and on standard error. Its Health and acks carry the codes of the roles it takes.
+//! At the end it prints its counts and the telemetry-in → estimate-out latency.
+//!
+//! A reader thread blocks on the link and wakes the process through its own wake-up
+//! service; the process also listens on sim-plant's, which guidance notifies after
+//! every tick, so an estimate goes out as soon as the tick is through the bench.
+
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use updraft_interfaces::stats::{percentile_sorted, sorted_finite};
+use updraft_interfaces::{
+    AirData, GuidanceCommand, Health, NavState, ThermalEstimate, TickAck, Topic, TopicCounts,
+    ack_flags,
+};
+use updraft_mavlink_bridge::{
+    Address, BridgeConfig, LinkState, MavlinkBridge, autopilot::SimAutopilot, degradation,
+};
+use updraft_runtime::health::{Counters, HealthReporter, state};
+use updraft_runtime::shell::{Ending, ProcessConfig, open_bus};
+use updraft_runtime::{
+    AckGate, AckIn, AckOut, Barrier, Bus, ComponentId, EventLoop, Exit, Flow, GateState, In, Out,
+    RuntimeError, Waker, wake_id,
+};
+
+/// Loopback: how long the bridge waits for a tick's telemetry once the plant has
+/// acknowledged the tick, before it publishes the tick empty (a lost datagram).
+pub const LOOPBACK_TELEMETRY_TIMEOUT: Duration = Duration::from_secs(1);
+/// How often the bridge looks at its link when nothing arrives (heartbeat, loss).
+pub const POLL_PERIOD: Duration = Duration::from_millis(100);
+
+fn cfg_err(m: impl std::fmt::Display) -> RuntimeError {
+    RuntimeError::Config(format!("mavlink-bridge: {m}"))
+}
+
+type SendFn = Box<dyn FnMut(&[u8]) -> std::io::Result<()> + Send>;
+
+/// The write side of the link, set by the reader thread once the peer is known.
+#[derive(Clone, Default)]
+struct LinkOut(Arc<Mutex<Option<SendFn>>>);
+
+impl LinkOut {
+    fn set(&self, f: SendFn) {
+        if let Ok(mut g) = self.0.lock() {
+            *g = Some(f);
+        }
+    }
+    /// Sends one frame; false if the peer is not known yet or the send failed.
+    fn send(&self, bytes: &[u8]) -> bool {
+        match self.0.lock() {
+            Ok(mut g) => g.as_mut().is_some_and(|f| f(bytes).is_ok()),
+            Err(_) => false,
+        }
+    }
+}
+
+/// What the reader thread hands over.
+enum Rx {
+    Bytes { at: Instant, bytes: Vec<u8> },
+    Failed(String),
+}
+
+fn udp_send(sock: UdpSocket, peer: Option<SocketAddr>) -> SendFn {
+    Box::new(move |b| match peer {
+        Some(p) => sock.send_to(b, p).map(|_| ()),
+        None => sock.send(b).map(|_| ()),
+    })
+}
+
+/// Opens the link and starts its reader thread; returns whether it carries
+/// datagrams.
+fn open_link(
+    addr: &Address,
+    bus: &str,
+    out: LinkOut,
+    tx: Sender<Rx>,
+) -> Result<bool, RuntimeError> {
+    let bus = bus.to_string();
+    // The thread's own node: iceoryx2 ports stay in the thread that made them.
+    let notifier = move || -> Option<(Bus, Waker)> {
+        let b = Bus::open_sibling(&bus, "mavlink-bridge-rx").ok()?;
+        let w = b.waker(ComponentId::MavlinkBridge.name()).ok()?;
+        Some((b, w))
+    };
+    let spawn = |name: &str, f: Box<dyn FnOnce() + Send>| {
+        std::thread::Builder::new()
+            .name(name.into())
+            .spawn(f)
+            .map(|_| ())
+            .map_err(|e| cfg_err(format!("cannot start the link thread: {e}")))
+    };
+    match addr.clone() {
+        Address::UdpIn(a) | Address::UdpOut(a) => {
+            let listen = matches!(addr, Address::UdpIn(_));
+            let sock = if listen {
+                UdpSocket::bind(a)
+            } else {
+                UdpSocket::bind(if a.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" })
+                    .and_then(|s| s.connect(a).map(|_| s))
+            }
+            .map_err(|e| cfg_err(format!("{addr}: {e}")))?;
+            let writer = sock
+                .try_clone()
+                .map_err(|e| cfg_err(format!("{addr}: {e}")))?;
+            let mut writer = Some(writer);
+            if !listen && let Some(w) = writer.take() {
+                out.set(udp_send(w, None));
+            }
+            let mut peer: Option<SocketAddr> = None;
+            spawn(
+                "mavlink-rx",
+                Box::new(move || {
+                    let waker = notifier();
+                    let mut buf = vec![0u8; 65536];
+                    loop {
+                        let r = if listen {
+                            sock.recv_from(&mut buf).map(|(n, from)| (n, Some(from)))
+                        } else {
+                            sock.recv(&mut buf).map(|n| (n, None))
+                        };
+                        match r {
+                            Ok((n, from)) => {
+                                if listen && peer.is_none() {
+                                    peer = from;
+                                    if let Some(w) = writer.take() {
+                                        out.set(udp_send(w, peer));
+                                    }
+                                }
+                                let item = Rx::Bytes {
+                                    at: Instant::now(),
+                                    bytes: buf[..n].to_vec(),
+                                };
+                                if tx.send(item).is_err() {
+                                    return;
+                                }
+                                if let Some((_, w)) = &waker {
+                                    let _ = w.notify(wake_id::DATA);
+                                }
+                            }
+                            // A udpout peer not listening yet: try again.
+                            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+                                std::thread::sleep(Duration::from_millis(50));
+                            }
+                            Err(e) => {
+                                let _ = tx.send(Rx::Failed(e.to_string()));
+                                return;
+                            }
+                        }
+                    }
+                }),
+            )?;
+            Ok(true)
+        }
+        Address::TcpOut(_) | Address::TcpIn(_) | Address::Serial { .. } => {
+            let a = addr.clone();
+            spawn(
+                "mavlink-rx",
+                Box::new(move || {
+                    let waker = notifier();
+                    let opened: std::io::Result<(Box<dyn Read + Send>, SendFn)> = (|| {
+                        let (r, w): (Box<dyn Read + Send>, Box<dyn Write + Send>) = match &a {
+                            Address::TcpOut(s) => {
+                                let t = TcpStream::connect(s)?;
+                                t.set_nodelay(true)?;
+                                (Box::new(t.try_clone()?), Box::new(t))
+                            }
+                            Address::TcpIn(s) => {
+                                let (t, _) = TcpListener::bind(s)?.accept()?;
+                                t.set_nodelay(true)?;
+                                (Box::new(t.try_clone()?), Box::new(t))
+                            }
+                            Address::Serial { device, baud } => {
+                                let f = open_serial(device, *baud)?;
+                                (Box::new(f.try_clone()?), Box::new(f))
+                            }
+                            _ => unreachable!("datagram kinds are handled above"),
+                        };
+                        let mut w = w;
+                        Ok((r, Box::new(move |b: &[u8]| w.write_all(b)) as SendFn))
+                    })(
+                    );
+                    let (mut reader, writer) = match opened {
+                        Ok(x) => x,
+                        Err(e) => {
+                            let _ = tx.send(Rx::Failed(format!("{a}: {e}")));
+                            return;
+                        }
+                    };
+                    out.set(writer);
+                    let mut buf = vec![0u8; 4096];
+                    loop {
+                        match reader.read(&mut buf) {
+                            Ok(0) => {
+                                let _ = tx.send(Rx::Failed(format!("{a}: closed by the peer")));
+                                return;
+                            }
+                            Ok(n) => {
+                                let item = Rx::Bytes {
+                                    at: Instant::now(),
+                                    bytes: buf[..n].to_vec(),
+                                };
+                                if tx.send(item).is_err() {
+                                    return;
+                                }
+                                if let Some((_, w)) = &waker {
+                                    let _ = w.notify(wake_id::DATA);
+                                }
+                            }
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                            Err(e) => {
+                                let _ = tx.send(Rx::Failed(format!("{a}: {e}")));
+                                return;
+                            }
+                        }
+                    }
+                }),
+            )?;
+            Ok(false)
+        }
+    }
+}
+
+/// Opens a serial device raw at `baud` (8N1, no flow control).
+fn open_serial(device: &str, baud: u32) -> std::io::Result<std::fs::File> {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::OpenOptionsExt;
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY)
+        .open(device)?;
+    let speed = match baud {
+        9600 => libc::B9600,
+        19200 => libc::B19200,
+        38400 => libc::B38400,
+        57600 => libc::B57600,
+        115200 => libc::B115200,
+        230400 => libc::B230400,
+        460800 => libc::B460800,
+        500000 => libc::B500000,
+        921600 => libc::B921600,
+        _ => libc::B1500000,
+    };
+    // SAFETY: `t` is a plain C struct filled by tcgetattr before it is read; the fd is
+    // open for the whole block; the calls touch only that struct and the terminal.
+    unsafe {
+        let mut t: libc::termios = std::mem::zeroed();
+        if libc::tcgetattr(f.as_raw_fd(), &mut t) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        libc::cfmakeraw(&mut t);
+        t.c_cflag |= libc::CLOCAL | libc::CREAD;
+        t.c_cflag &= !libc::CRTSCTS;
+        t.c_cc[libc::VMIN] = 1;
+        t.c_cc[libc::VTIME] = 0;
+        libc::cfsetispeed(&mut t, speed);
+        libc::cfsetospeed(&mut t, speed);
+        if libc::tcsetattr(f.as_raw_fd(), libc::TCSANOW, &t) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(f)
+}
+
+/// A tick waiting to be published.
+struct Pending {
+    tick: u64,
+    sim_time_ns: u64,
+    /// The telemetry that closed it arrived at.
+    received: Instant,
+    output: updraft_mavlink_bridge::BridgeOutput,
+}
+
+struct BridgeShell {
+    core: MavlinkBridge,
+    start: Instant,
+    live: bool,
+    total_ticks: u64,
+    rx: Receiver<Rx>,
+    datagram: bool,
+    link_out: LinkOut,
+    send_failures: u64,
+    last_rx: Option<Instant>,
+    /// Loopback: datagrams not yet fed to the core.
+    inbox: VecDeque<(Instant, Vec<u8>)>,
+    nav_out: Out<NavState>,
+    air_out: Out<AirData>,
+    health_out: Out<Health>,
+    estimate_in: In<ThermalEstimate>,
+    command_in: In<GuidanceCommand>,
+    sensor_ack: AckOut,
+    /// Live: the plant's ack stream (the bridge is the clock).
+    plant_ack: Option<AckOut>,
+    /// Loopback: the plant's acks; live: the others', for the barrier.
+    plant_acks: Option<AckIn>,
+    gate: AckGate,
+    held: Option<(u64, u64, Instant)>,
+    down_acks: Vec<AckIn>,
+    barrier: Barrier,
+    energy: Waker,
+    recorder: Waker,
+    everyone: Vec<Waker>,
+    health: HealthReporter,
+    counters: Counters,
+    next: u64,
+    queue: VecDeque<Pending>,
+    /// Telemetry receipt per published tick, for the latency.
+    received: VecDeque<(u64, Instant)>,
+    latency_ns: Vec<f64>,
+    ended: bool,
+    shown_link: LinkState,
+    shown_degradation: u32,
+    shown_unknown: u64,
+    shown_v1: bool,
+    failed: Option<String>,
+}
+
+impl BridgeShell {
+    fn now_ns(&self, t: Instant) -> u64 {
+        t.saturating_duration_since(self.start).as_nanos() as u64
+    }
+
+    fn flush(&mut self) {
+        for f in self.core.take_outbox() {
+            if !self.link_out.send(&f) {
+                self.send_failures += 1;
+            }
+        }
+    }
+
+    /// Takes what the link thread received. Live: into the core at once (each
+    /// ATTITUDE closes its tick). Loopback: queued, and fed one datagram at a time as
+    /// the plant's ticks come ([`Self::feed_until`]), so a tick's data are never
+    /// overtaken by the next tick's.
+    fn drain_link(&mut self) {
+        while let Ok(item) = self.rx.try_recv() {
+            match item {
+                Rx::Bytes { at, bytes } if self.live => self.feed(at, &bytes),
+                Rx::Bytes { at, bytes } => self.inbox.push_back((at, bytes)),
+                Rx::Failed(why) => self.failed = Some(why),
+            }
+        }
+    }
+
+    fn feed(&mut self, at: Instant, bytes: &[u8]) {
+        let t = self.now_ns(at);
+        self.core.receive(t, bytes, self.datagram);
+        self.last_rx = Some(at);
+    }
+
+    /// Loopback: feeds queued datagrams until the telemetry reaches `t_ns`.
+    fn feed_until(&mut self, t_ns: u64) -> bool {
+        while !self.core.has_reached(t_ns) {
+            let Some((at, bytes)) = self.inbox.pop_front() else {
+                return false;
+            };
+            self.feed(at, &bytes);
+        }
+        true
+    }
+
+    fn report_changes(&mut self) {
+        let link = self.core.link();
+        if link != self.shown_link {
+            match link {
+                LinkState::Up => eprintln!(
+                    "mavlink-bridge: link up: autopilot system {}",
+                    self.core.autopilot_system().unwrap_or(0)
+                ),
+                LinkState::Lost => eprintln!(
+                    "mavlink-bridge: link lost (no HEARTBEAT): commanding stopped, estimates held"
+                ),
+                LinkState::Waiting => {}
+            }
+            self.shown_link = link;
+        }
+        let d = self.core.degradation();
+        if d != self.shown_degradation {
+            let now = degradation::describe(d & !self.shown_degradation);
+            if !now.is_empty() {
+                eprintln!("mavlink-bridge: Ėa degraded: {}", now.join("; "));
+            }
+            self.shown_degradation = d;
+        }
+        let s = self.core.stats();
+        if s.frames.unknown_message > self.shown_unknown && self.shown_unknown == 0 {
+            eprintln!(
+                "mavlink-bridge: packets with message ids the ardupilotmega dialect does not \
+                 define (id {}): ignored and counted; is the autopilot on another dialect?",
+                s.frames.last_unknown_id.unwrap_or(0)
+            );
+        }
+        self.shown_unknown = s.frames.unknown_message;
+        if s.frames.v1_frames > 0 && !self.shown_v1 {
+            eprintln!(
+                "mavlink-bridge: the autopilot speaks MAVLink 1 (decoded; MAVLink 2 is \
+                 expected: set its SERIALn_PROTOCOL to 2)"
+            );
+            self.shown_v1 = true;
+        }
+    }
+
+    /// Publishes one tick (nav, air, Health, the acks) and wakes energy-estimator.
+    fn publish(&mut self, p: &Pending) -> Result<(), RuntimeError> {
+        let mut published = TopicCounts::default();
+        if let Some(n) = &p.output.nav {
+            self.nav_out.send(n, &mut published)?;
+        }
+        if let Some(a) = &p.output.air {
+            self.air_out.send(a, &mut published)?;
+        }
+        if p.output.nav.is_none() || p.output.air.is_none() {
+            self.counters.missing_inputs += 1;
+        }
+        self.counters.ticks_handled += 1;
+        self.counters.rejected_inputs = self.core.rejected_inputs();
+        if self.health.due(p.tick) {
+            let st = if self.core.link() != LinkState::Up || self.core.degradation() != 0 {
+                state::DEGRADED
+            } else {
+                state::RUNNING
+            };
+            let h = self
+                .health
+                .report(p.tick, p.sim_time_ns, st, &self.counters);
+            self.health_out.send(&h, &mut published)?;
+        }
+        if let Some(plant) = &mut self.plant_ack {
+            plant.send(p.tick, p.sim_time_ns, TopicCounts::default(), 0)?;
+        }
+        self.sensor_ack.send(p.tick, p.sim_time_ns, published, 0)?;
+        self.barrier.acknowledge(ComponentId::SensorBridge, p.tick);
+        self.received.push_back((p.tick, p.received));
+        while self.received.len() > 1024 {
+            self.received.pop_front();
+        }
+        Ok(())
+    }
+
+    fn step_loopback(&mut self) -> Result<Flow, RuntimeError> {
+        if let Some(a) = &mut self.plant_acks {
+            let g = &mut self.gate;
+            a.drain(|ack| g.push(ComponentId::SimPlant, ack))?;
+        }
+        let mut handled = false;
+        loop {
+            if self.held.is_none() {
+                match self.gate.take(self.next) {
+                    GateState::Ready(acks) => {
+                        self.held = Some((self.next, acks[0].header.sim_time_ns, Instant::now()))
+                    }
+                    GateState::Waiting => break,
+                    GateState::Finished => {
+                        self.ended = true;
+                        break;
+                    }
+                }
+            }
+            let Some((tick, t_ns, since)) = self.held else {
+                break;
+            };
+            let reached = self.feed_until(t_ns);
+            if !reached && since.elapsed() < LOOPBACK_TELEMETRY_TIMEOUT {
+                break;
+            }
+            let output = if reached {
+                self.core.sample(tick)
+            } else {
+                Default::default()
+            };
+            let p = Pending {
+                tick,
+                sim_time_ns: t_ns,
+                received: self.last_rx.unwrap_or_else(Instant::now),
+                output,
+            };
+            self.publish(&p)?;
+            self.held = None;
+            self.next += 1;
+            handled = true;
+        }
+        if handled {
+            self.energy.notify(wake_id::DATA)?;
+        }
+        Ok(Flow::Wait)
+    }
+
+    fn step_live(&mut self) -> Result<Flow, RuntimeError> {
+        for a in &mut self.down_acks {
+            let of = a.of();
+            let b = &mut self.barrier;
+            a.drain(|ack| b.acknowledge(of, ack.header.tick))?;
+        }
+        while let Some(t) = self.core.take_live_tick() {
+            if t.tick < self.total_ticks {
+                self.queue.push_back(Pending {
+                    tick: t.tick,
+                    sim_time_ns: t.sim_time_ns,
+                    received: self
+                        .start
+                        .checked_add(Duration::from_nanos(t.received_ns))
+                        .unwrap_or(self.start),
+                    output: t.output,
+                });
+            }
+        }
+        let mut handled = false;
+        while let Some(p) = self.queue.front() {
+            if !self.barrier.may_start(p.tick) {
+                break;
+            }
+            let p = self.queue.pop_front().expect("front exists");
+            self.publish(&p)?;
+            self.next = p.tick + 1;
+            handled = true;
+        }
+        if handled {
+            self.energy.notify(wake_id::DATA)?;
+            self.recorder.notify(wake_id::DATA)?;
+        }
+        if self.next >= self.total_ticks && self.barrier.all_handled(self.next) {
+            self.finish(ack_flags::END_DURATION_REACHED)?;
+            self.ended = true;
+        }
+        Ok(Flow::Wait)
+    }
+
+    /// Live: the plant's last word (everyone may exit).
+    fn finish(&mut self, reason: u32) -> Result<(), RuntimeError> {
+        if let Some(plant) = &mut self.plant_ack {
+            plant.send_ack(TickAck {
+                header: updraft_interfaces::Header {
+                    sim_time_ns: 0,
+                    tick: self.next,
+                    seq: 0,
+                },
+                flags: ack_flags::FINAL,
+                end_reason: reason,
+                ..Default::default()
+            })?;
+            for w in &self.everyone {
+                w.notify(wake_id::DATA)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<Flow, RuntimeError> {
+        self.drain_link();
+        if let Some(why) = self.failed.take() {
+            return Err(RuntimeError::Component(format!(
+                "mavlink-bridge: link: {why}"
+            )));
+        }
+        let now = self.now_ns(Instant::now());
+        self.core.poll(now);
+        let flow = if self.live {
+            self.step_live()?
+        } else {
+            self.step_loopback()?
+        };
+        self.estimate_in.drain()?;
+        while let Some(e) = self.estimate_in.queue().pop_front() {
+            self.core.publish_estimate(&e);
+            self.flush();
+            let sent = Instant::now();
+            if let Some((_, rx)) = self.received.iter().find(|(k, _)| *k == e.header.tick) {
+                self.latency_ns
+                    .push(sent.saturating_duration_since(*rx).as_nanos() as f64);
+            }
+        }
+        self.command_in.drain()?;
+        let tel = self.core.telemetry_time_ns().unwrap_or(0);
+        while let Some(c) = self.command_in.queue().pop_front() {
+            self.core.command(tel, &c);
+        }
+        self.flush();
+        self.report_changes();
+        if self.ended {
+            return Ok(Flow::Done);
+        }
+        Ok(match flow {
+            Flow::Done => Flow::Done,
+            _ => Flow::WaitUntil(Instant::now() + POLL_PERIOD),
+        })
+    }
+
+    fn print_summary(&self) {
+        let s = self.core.stats();
+        let f = s.frames;
+        eprintln!(
+            "mavlink-bridge: {} frames; refused: {} bad checksum, {} unknown id, {} bad payload; \
+             {} MAVLink 1; {} from other systems; {} bad values; {} bytes of noise",
+            f.frames,
+            f.bad_checksum,
+            f.unknown_message,
+            f.bad_payload,
+            f.v1_frames,
+            s.foreign_frames,
+            s.rejected_values,
+            f.garbage_bytes
+        );
+        eprintln!(
+            "mavlink-bridge: commands sent {}, rate-limited {}, refused {}, withheld {}; \
+             estimates sent {}; link losses {}; unsent frames {}",
+            s.commands_sent,
+            s.commands_rate_limited,
+            s.commands_refused,
+            s.commands_withheld,
+            s.estimates_sent,
+            s.link_losses,
+            self.send_failures
+        );
+        let l = sorted_finite(self.latency_ns.iter().copied());
+        let ms = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.3} ms", x * 1e-6));
+        eprintln!(
+            "mavlink-bridge: telemetry-in to estimate-out  p50 {}  p99 {}  max {}  ({} estimates)",
+            ms(percentile_sorted(&l, 50.0)),
+            ms(percentile_sorted(&l, 99.0)),
+            ms(percentile_sorted(&l, 100.0)),
+            l.len()
+        );
+    }
+}
+
+pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
+    let me = ComponentId::MavlinkBridge;
+    let o = &cfg.mavlink;
+    let address: Address = o
+        .address
+        .as_deref()
+        .ok_or_else(|| cfg_err("needs --mavlink ADDRESS"))?
+        .parse()
+        .map_err(cfg_err)?;
+    let eff = o.propulsive_efficiency.unwrap_or(1.0);
+    if !(eff.is_finite() && eff > 0.0 && eff <= 1.0) {
+        return Err(cfg_err(format!(
+            "--mavlink-efficiency must be in (0, 1], got {eff}"
+        )));
+    }
+    let live = !o.loopback;
+    let s = &cfg.scenario;
+    let core = MavlinkBridge::new(
+        s,
+        BridgeConfig {
+            autopilot_system: o.system,
+            command: o.command,
+            propulsive_efficiency: eff,
+            live_clock: live,
+            ..Default::default()
+        },
+    );
+    let bus = open_bus(me, cfg)?;
+    let (tx, rx) = channel();
+    let link_out = LinkOut::default();
+    let wake = bus.wake_listener(me.name())?;
+    let datagram = open_link(&address, &cfg.bus, link_out.clone(), tx)?;
+    let others: Vec<ComponentId> = [
+        ComponentId::EnergyEstimator,
+        ComponentId::ThermalEstimator,
+        ComponentId::SoaringGuidance,
+        ComponentId::FlightRecorder,
+    ]
+    .into();
+    let mut shell = BridgeShell {
+        core,
+        start: Instant::now(),
+        live,
+        total_ticks: s.total_ticks() + 1,
+        rx,
+        datagram,
+        link_out,
+        send_failures: 0,
+        last_rx: None,
+        inbox: VecDeque::new(),
+        nav_out: bus.publisher(Topic::NavState)?,
+        air_out: bus.publisher(Topic::AirData)?,
+        health_out: bus.publisher(Topic::Health)?,
+        estimate_in: bus.subscriber(Topic::ThermalEstimate)?,
+        command_in: bus.subscriber(Topic::GuidanceCommand)?,
+        plant_acks: if live {
+            None
+        } else {
+            Some(bus.ack_subscriber(ComponentId::SimPlant)?)
+        },
+        gate: AckGate::new(&[ComponentId::SimPlant]),
+        held: None,
+        down_acks: if live {
+            others
+                .iter()
+                .map(|c| bus.ack_subscriber(*c))
+                .collect::<Result<Vec<_>, _>>()?
+        } else {
+            Vec::new()
+        },
+        barrier: Barrier::new(s.command_latency_ticks()),
+        energy: bus.waker(ComponentId::EnergyEstimator.name())?,
+        recorder: bus.waker(ComponentId::FlightRecorder.name())?,
+        everyone: others
+            .iter()
+            .map(|c| bus.waker(c.name()))
+            .collect::<Result<Vec<_>, _>>()?,
+        health: HealthReporter::new(ComponentId::SensorBridge, s),
+        counters: Counters::default(),
+        next: 0,
+        queue: VecDeque::new(),
+        received: VecDeque::new(),
+        latency_ns: Vec::new(),
+        ended: false,
+        shown_link: LinkState::Waiting,
+        shown_degradation: 0,
+        shown_unknown: 0,
+        shown_v1: false,
+        failed: None,
+        // The ack publishers last: their existence says this process is up.
+        plant_ack: if live {
+            Some(bus.ack_publisher(ComponentId::SimPlant)?)
+        } else {
+            None
+        },
+        sensor_ack: bus.ack_publisher(ComponentId::SensorBridge)?,
+    };
+    // Guidance wakes sim-plant after every tick: listen there too.
+    let plant_wake = bus.wake_listener(ComponentId::SimPlant.name())?;
+    for of in [ComponentId::SimPlant.name(), updraft_runtime::LAUNCHER] {
+        bus.waker(of)?.notify(wake_id::READY)?;
+    }
+    eprintln!(
+        "mavlink-bridge: {} on {address}; commands {}",
+        if live {
+            "live autopilot"
+        } else {
+            "loopback autopilot"
+        },
+        if o.command {
+            "on (--mavlink-command)"
+        } else {
+            "off (estimates only)"
+        }
+    );
+    let exit = EventLoop::new(wake)
+        .also_on(plant_wake)
+        .run(|_| shell.step());
+    let exit = match exit {
+        Ok(e) => e,
+        Err(e) => {
+            shell.print_summary();
+            let _ = shell.finish(ack_flags::END_STOPPED);
+            return Err(e);
+        }
+    };
+    shell.print_summary();
+    match exit {
+        Exit::Done => Ok(Ending::Completed),
+        other => {
+            let _ = shell.finish(ack_flags::END_STOPPED);
+            Ok(Ending::Stopped(other))
+        }
+    }
+}
+
+/// sim-plant's simulated autopilot (loopback): the sensor-bridge core on the plant's
+/// truth, its messages as MAVLink to the bridge over UDP, and a check of what comes
+/// back (see [`updraft_mavlink_bridge::autopilot`]).
+pub struct AutopilotLink {
+    sock: UdpSocket,
+    sensors: updraft_sensor_bridge::SensorBridge,
+    autopilot: SimAutopilot,
+    send_failures: u64,
+    buf: Vec<u8>,
+}
+
+impl AutopilotLink {
+    /// `address`: `udpout:HOST:PORT`, the bridge's `udpin`.
+    pub fn open(
+        address: &str,
+        scenario: &updraft_interfaces::Scenario,
+    ) -> Result<Self, RuntimeError> {
+        let to = match address.parse::<Address>().map_err(cfg_err)? {
+            Address::UdpOut(a) => a,
+            other => {
+                return Err(RuntimeError::Config(format!(
+                    "sim-plant: the simulated autopilot speaks udpout:HOST:PORT, got {other}"
+                )));
+            }
+        };
+        let sock = UdpSocket::bind("127.0.0.1:0")
+            .and_then(|s| s.connect(to).map(|_| s))
+            .and_then(|s| s.set_nonblocking(true).map(|_| s))
+            .map_err(|e| RuntimeError::Config(format!("sim-plant: {address}: {e}")))?;
+        Ok(Self {
+            sock,
+            sensors: updraft_interfaces::component::build(scenario),
+            autopilot: SimAutopilot::new(scenario.aircraft.max_power_w),
+            send_failures: 0,
+            buf: vec![0u8; 65536],
+        })
+    }
+
+    /// Sends the telemetry of the tick of `truth` and reads what came back.
+    pub fn tick(&mut self, truth: &updraft_interfaces::PlantTruth) {
+        let out = self.sensors.step(truth);
+        let bytes =
+            self.autopilot
+                .telemetry(truth.header.sim_time_ns, out.nav.as_ref(), out.air.as_ref());
+        if self.sock.send(&bytes).is_err() {
+            self.send_failures += 1;
+        }
+        self.drain();
+    }
+
+    fn drain(&mut self) {
+        while let Ok(n) = self.sock.recv(&mut self.buf) {
+            let b = self.buf[..n].to_vec();
+            self.autopilot.receive(&b);
+        }
+    }
+
+    /// Prints what the simulated autopilot received.
+    pub fn print_summary(&mut self) {
+        self.drain();
+        let l = self.autopilot.log();
+        eprintln!(
+            "sim-plant: simulated autopilot received {} heartbeats, {} GUIDED repositions, \
+             {} speed changes, {} stream requests, {} estimate values; {} invalid commands, \
+             {} refused packets; {} telemetry datagrams not sent",
+            l.heartbeats,
+            l.repositions,
+            l.speed_changes,
+            l.stream_requests,
+            l.named_values,
+            l.invalid_commands,
+            l.refused_packets,
+            self.send_failures
+        );
+    }
+}
