@@ -295,6 +295,15 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     // process (and the recorder's metadata) has the same thermals.
     let scenario = updraft_models::draw::resolve_draw(&args.scenario.load()?);
     scenario.validate()?;
+    if args.mavlink.mavlink.is_some()
+        && scenario.guidance.target == updraft_interfaces::GuidanceTarget::Truth
+    {
+        eprintln!(
+            "note: with a live autopilot there is no true thermal: guidance.target = truth \
+             centres the passes on the aircraft (set guidance.target = \"estimate\"), and \
+             the summary's errors against the truth are empty"
+        );
+    }
     if args.cloud_hz != 0.0 {
         crate::process::estimator::cloud_period_ns(args.cloud_hz, scenario.clock.plant_hz)?;
     }

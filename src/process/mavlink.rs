@@ -48,6 +48,9 @@ use updraft_runtime::{
 pub const LOOPBACK_TELEMETRY_TIMEOUT: Duration = Duration::from_secs(1);
 /// How often the bridge looks at its link when nothing arrives (heartbeat, loss).
 pub const POLL_PERIOD: Duration = Duration::from_millis(100);
+/// Live: ticks the bridge holds while the bench catches up (≈ 80 s at 50 Hz); older
+/// ones are dropped and counted late, so memory stays bounded.
+pub const MAX_HELD_TICKS: usize = 4096;
 
 fn cfg_err(m: impl std::fmt::Display) -> RuntimeError {
     RuntimeError::Config(format!("mavlink-bridge: {m}"))
@@ -522,6 +525,15 @@ impl BridgeShell {
                         .unwrap_or(self.start),
                     output: t.output,
                 });
+                if self.queue.len() > MAX_HELD_TICKS {
+                    // Published empty, so the bench's tick sequence has no hole.
+                    if let Some(mut old) = self.queue.pop_front() {
+                        old.output = Default::default();
+                        self.counters.late_inputs += 1;
+                        self.publish(&old)?;
+                        self.next = old.tick + 1;
+                    }
+                }
             }
         }
         let mut handled = false;
