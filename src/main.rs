@@ -22,6 +22,7 @@ mod log_cmd;
 mod model_cmd;
 mod process;
 mod progress;
+mod replay_cmd;
 mod run_cmd;
 mod scenario_args;
 mod scenario_cmd;
@@ -135,6 +136,9 @@ enum Command {
     Scenario(scenario_cmd::ScenarioCommand),
     /// Run a scenario in-process (every core in one loop) and print its summary.
     Sim(sim_cmd::SimArgs),
+    /// Replay a real flight (IGC) through the estimators in one process: MCAP logs and
+    /// the score against the flight's own circling.
+    Replay(replay_cmd::ReplayArgs),
 }
 
 /// `updraft campaign [OPTIONS] --out DIR` or `updraft campaign merge DIR...`.
@@ -192,6 +196,7 @@ fn run(cli: Cli) -> CliResult<ExitCode> {
         Command::Model(c) => done(model_cmd::run(c)),
         Command::Scenario(c) => done(scenario_cmd::run(c)),
         Command::Sim(a) => done(sim_cmd::run(a)),
+        Command::Replay(a) => done(replay_cmd::run(a)),
     }
 }
 

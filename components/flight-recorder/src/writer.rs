@@ -210,6 +210,8 @@ pub enum RecorderError {
     Mcap(mcap::McapError),
     /// A write after [`FlightLogWriter::finish`].
     Finished,
+    /// [`FlightLogWriter::write_metadata`] with a name the writer keeps for itself.
+    ReservedMetadata(String),
 }
 
 impl fmt::Display for RecorderError {
@@ -217,6 +219,7 @@ impl fmt::Display for RecorderError {
         match self {
             Self::Mcap(e) => write!(f, "cannot write the flight log: {e}"),
             Self::Finished => f.write_str("the flight log is already finished"),
+            Self::ReservedMetadata(n) => write!(f, "metadata record `{n}` is the recorder's own"),
         }
     }
 }
@@ -377,6 +380,27 @@ impl<W: Write + Seek> FlightLogWriter<W> {
         )?;
         counts.0 += 1;
         Ok(WriteOutcome::Written(verdict))
+    }
+
+    /// Adds a metadata record of the caller's (a replayed flight's georeference, say);
+    /// [`METADATA_RUN`] and [`METADATA_LOSSES`] are the writer's own and refused.
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), RecorderError> {
+        if self.final_report.is_some() {
+            return Err(RecorderError::Finished);
+        }
+        if name == METADATA_RUN || name == METADATA_LOSSES {
+            return Err(RecorderError::ReservedMetadata(name.to_string()));
+        }
+        let mcap = self.mcap.as_mut().ok_or(RecorderError::Finished)?;
+        mcap.write_metadata(&Metadata {
+            name: name.to_string(),
+            metadata,
+        })?;
+        Ok(())
     }
 
     /// Finishes the open chunk and flushes it to the file, so that a reader (or a
