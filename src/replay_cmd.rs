@@ -13,7 +13,7 @@ use updraft_log_replay::circling::{CirclingPhase, circling_phases};
 use updraft_log_replay::igc::{self, Flight, Limits};
 use updraft_log_replay::polar::{DEFAULT_GLIDER, GLIDERS, GliderPolar, Polar};
 use updraft_log_replay::replay::{AltitudeSource, Replay, ReplayConfig};
-use updraft_log_replay::run::{GeoReference, run_estimator, write_log};
+use updraft_log_replay::run::{GeoReference, Restart, run_estimator, write_log};
 use updraft_log_replay::score::{
     Distances, FlightScore, LOCK_TARGET_S, LOCK_TARGET_TURNS, ReferenceThermal, read_reference,
     reference_of_turns, score_flight, score_reference, write_reference,
@@ -61,6 +61,16 @@ pub struct ReplayArgs {
     /// Write the flight's own turn centres as a reference CSV.
     #[arg(long, value_name = "CSV")]
     pub reference_out: Option<PathBuf>,
+    /// The particle filters' noise floor K2, W: `auto` is m g times the flight's own
+    /// netto noise per fix (the robust scatter of fix-to-fix differences), `scenario`
+    /// the scenario's `filter.k2_w`, or a number.
+    #[arg(long, default_value = "auto", value_name = "auto|scenario|W")]
+    pub k2: String,
+    /// When an estimator starts afresh: `auto` (the EKF at every circling start, as
+    /// ArduSoar resets it on entering thermal mode; the others never), `never`, or
+    /// `circling` (every estimator at every circling start, detected online).
+    #[arg(long, value_enum, default_value_t = RestartArg::Auto)]
+    pub restart: RestartArg,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -68,6 +78,23 @@ pub struct ReplayArgs {
     /// replay uses (its world and guidance are not used).
     #[command(flatten)]
     pub scenario: ScenarioArgs,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum RestartArg {
+    Auto,
+    Never,
+    Circling,
+}
+
+impl RestartArg {
+    fn restart(self) -> Restart {
+        match self {
+            Self::Auto => Restart::Auto,
+            Self::Never => Restart::Never,
+            Self::Circling => Restart::Circling,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -111,6 +138,9 @@ pub struct ReplayReport {
     pub phases: Vec<CirclingPhase>,
     /// Wall time of parsing and replaying the file, s.
     pub parse_wall_s: f64,
+    /// The netto noise per fix (m/s) and the K2 used (W).
+    pub netto_noise_mps: Option<f64>,
+    pub k2_w: f64,
     pub filters: Vec<FilterResult>,
 }
 
@@ -235,14 +265,27 @@ pub fn run(args: ReplayArgs) -> CliResult {
             .map_err(|e| format!("{}: {e}", p.display()))?;
     }
     let duration_s = replay.duration_s();
+    let noise = replay.netto_noise_mps();
+    let k2_w = match args.k2.as_str() {
+        "scenario" => scenario.filter.k2_w,
+        "auto" => noise.map_or(scenario.filter.k2_w, |n| {
+            scenario.aircraft.mass_kg * updraft_interfaces::physics::G_MPS2 * n
+        }),
+        v => v
+            .parse::<f64>()
+            .ok()
+            .filter(|k| k.is_finite() && *k > 0.0)
+            .ok_or_else(|| format!("--k2 {v}: auto, scenario or a positive number of watts"))?,
+    };
     let several = args.filters.len() > 1;
     let mut filters = Vec::new();
     for &kind in &args.filters {
         let mut s = scenario.clone();
         s.filter.kind = kind;
+        s.filter.k2_w = k2_w;
         s.name = format!("replay-{}", kind.name());
         let t0 = Instant::now();
-        let record = run_estimator(&replay, &s);
+        let record = run_estimator(&replay, &s, args.restart.restart());
         let estimator_wall_s = t0.elapsed().as_secs_f64();
         let path = out_path(&args.out, kind, several);
         let t1 = Instant::now();
@@ -286,6 +329,8 @@ pub fn run(args: ReplayArgs) -> CliResult {
         geo,
         phases,
         parse_wall_s,
+        netto_noise_mps: noise,
+        k2_w,
         filters,
     };
     if args.json {
@@ -332,6 +377,11 @@ pub fn report_text(r: &ReplayReport) -> String {
         r.geo.origin_lon_deg,
         hms(r.geo.utc_start_s),
         r.geo.date.as_deref().map(|d| format!(" on {d}")).unwrap_or_default()
+    ));
+    s.push_str(&format!(
+        "  netto noise per fix {} m/s, K2 {:.1} W\n",
+        opt(r.netto_noise_mps, 2),
+        r.k2_w
     ));
     s.push_str(&format!(
         "  circling phases (≥ 2 turns): {}, of ≥ {LOCK_TARGET_TURNS} turns: {}\n",

@@ -361,3 +361,117 @@ mod tests {
         assert!(mean_position(&track, 5.0, 5.0).is_none());
     }
 }
+
+/// Heading turned one way within [`ONLINE_WINDOW_S`] that starts circling, rad (half a
+/// turn).
+pub const ONLINE_START_RAD: f64 = std::f64::consts::PI;
+/// Window of the online detector, s.
+pub const ONLINE_WINDOW_S: f64 = 30.0;
+/// Below [`MIN_TURN_RATE_DEG_S`] for this long ends circling, s.
+pub const ONLINE_STOP_S: f64 = 10.0;
+
+/// Circling detected as it happens (causal, from the track so far): what a glide
+/// computer or a soaring controller knows when it decides to thermal. Circling starts
+/// once the track has turned [`ONLINE_START_RAD`] one way within [`ONLINE_WINDOW_S`],
+/// and stops after [`ONLINE_STOP_S`] below [`MIN_TURN_RATE_DEG_S`].
+#[derive(Debug, Default, Clone)]
+pub struct OnlineCircling {
+    last: Option<TrackPoint>,
+    last_track: Option<(f64, f64)>,
+    /// (time, heading change) of recent chords.
+    recent: std::collections::VecDeque<(f64, f64)>,
+    circling: bool,
+    slow_since: Option<f64>,
+}
+
+impl OnlineCircling {
+    /// Whether circling is on.
+    pub fn circling(&self) -> bool {
+        self.circling
+    }
+
+    /// Takes the next track point; `true` when circling starts at it.
+    pub fn push(&mut self, p: TrackPoint) -> bool {
+        let Some(a) = self.last.replace(p) else {
+            return false;
+        };
+        let dt = p.t_s - a.t_s;
+        let (dn, de) = (p.north_m - a.north_m, p.east_m - a.east_m);
+        if dt.is_nan() || dt <= 0.0 || dt > MAX_FIX_GAP_S || (dn == 0.0 && de == 0.0) {
+            self.last_track = None;
+            self.recent.clear();
+            self.circling = false;
+            return false;
+        }
+        let mid = 0.5 * (a.t_s + p.t_s);
+        let psi = de.atan2(dn);
+        let Some((m0, p0)) = self.last_track.replace((mid, psi)) else {
+            return false;
+        };
+        let dpsi = wrap_pi(psi - p0);
+        let rate = dpsi.to_degrees().abs() / (mid - m0).max(1e-3);
+        self.recent.push_back((mid, dpsi));
+        while self
+            .recent
+            .front()
+            .is_some_and(|r| mid - r.0 > ONLINE_WINDOW_S)
+        {
+            self.recent.pop_front();
+        }
+        if self.circling {
+            if rate < MIN_TURN_RATE_DEG_S {
+                let since = *self.slow_since.get_or_insert(mid);
+                if mid - since >= ONLINE_STOP_S {
+                    self.circling = false;
+                    self.recent.clear();
+                }
+            } else {
+                self.slow_since = None;
+            }
+            return false;
+        }
+        let turned: f64 = self.recent.iter().map(|r| r.1).sum();
+        if turned.abs() >= ONLINE_START_RAD {
+            self.circling = true;
+            self.slow_since = None;
+            return true;
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod online_tests {
+    use super::*;
+
+    #[test]
+    fn online_circling_starts_after_half_a_turn_and_stops_on_straight_flight() {
+        let (r, period) = (80.0, 25.0);
+        let omega = std::f64::consts::TAU / period;
+        let mut d = OnlineCircling::default();
+        let mut starts = Vec::new();
+        for i in 0..300 {
+            let t = i as f64;
+            let (n, e) = if t < 50.0 {
+                (25.0 * t, 0.0)
+            } else if t < 150.0 {
+                let a = omega * (t - 50.0);
+                (1250.0 + r * a.sin(), r * (1.0 - a.cos()))
+            } else {
+                (1250.0 + 25.0 * (t - 150.0), 0.0)
+            };
+            if d.push(TrackPoint {
+                t_s: t,
+                north_m: n,
+                east_m: e,
+                h_m: 0.0,
+            }) {
+                starts.push(t);
+            }
+        }
+        // Half a turn after entering at 50 s: ≈ 62.5 s, and once only.
+        assert_eq!(starts.len(), 1, "{starts:?}");
+        assert!((60.0..66.0).contains(&starts[0]), "{starts:?}");
+        assert!(!d.circling());
+    }
+}

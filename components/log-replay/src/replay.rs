@@ -357,6 +357,22 @@ impl Replay {
         })
     }
 
+    /// The netto's noise per fix, m/s: the robust scatter of fix-to-fix differences
+    /// (1.4826 × their median absolute value / √2, over intervals ≤ 10 s), which the
+    /// air's own change between fixes only adds to. `None` with fewer than 10.
+    pub fn netto_noise_mps(&self) -> Option<f64> {
+        let d: Vec<f64> = self
+            .ticks
+            .windows(2)
+            .filter(|w| w[1].utc_s - w[0].utc_s <= 10.0)
+            .map(|w| (w[1].netto_mps - w[0].netto_mps).abs())
+            .collect();
+        if d.len() < 10 {
+            return None;
+        }
+        updraft_interfaces::stats::median(&d).map(|m| 1.4826 * m / std::f64::consts::SQRT_2)
+    }
+
     /// Duration from the first to the last tick, s.
     pub fn duration_s(&self) -> f64 {
         self.ticks

@@ -15,7 +15,9 @@ use serde::Serialize;
 use updraft_energy_estimator::EnergyEstimator;
 use updraft_estimators::Estimator;
 use updraft_flight_recorder::{FlightLog, FlightLogWriter, RecorderError, RunMetadata};
-use updraft_interfaces::{Component, EnergyRate, Scenario, ThermalEstimate, Tick};
+use updraft_interfaces::{Component, EnergyRate, EstimatorKind, Scenario, ThermalEstimate, Tick};
+
+use crate::circling::{OnlineCircling, TrackPoint};
 
 use crate::frame::LocalFrame;
 use crate::replay::Replay;
@@ -157,23 +159,66 @@ pub fn energies(
     (out, index, energy.rejected_inputs())
 }
 
-/// Runs the estimator `scenario.filter.kind` names over a replay.
-pub fn run_estimator(replay: &Replay, scenario: &Scenario) -> ReplayRecord {
+/// When an estimator starts afresh during a replay.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Restart {
+    /// The EKF at every circling start (as ArduSoar resets its EKF on entering thermal
+    /// mode), every other estimator never.
+    #[default]
+    Auto,
+    /// Never: one estimator over the whole flight.
+    Never,
+    /// At every circling start, detected online ([`OnlineCircling`]).
+    Circling,
+}
+
+impl Restart {
+    /// Whether `kind` restarts at a circling start.
+    pub fn at_circling(self, kind: EstimatorKind) -> bool {
+        match self {
+            Self::Auto => kind == EstimatorKind::Ekf,
+            Self::Never => false,
+            Self::Circling => true,
+        }
+    }
+}
+
+/// Runs the estimator `scenario.filter.kind` names over a replay, restarting it (a new
+/// core from the same scenario) where `restart` says. The estimates' sequence numbers
+/// run on across restarts.
+pub fn run_estimator(replay: &Replay, scenario: &Scenario, restart: Restart) -> ReplayRecord {
     let (energies, index, energy_rejected) = energies(replay, scenario);
-    let mut est = updraft_interfaces::component::build::<Estimator>(scenario);
-    let mut estimates = Vec::new();
+    let build = || updraft_interfaces::component::build::<Estimator>(scenario);
+    let mut est = build();
+    let restarts = restart.at_circling(scenario.filter.kind);
+    let mut online = OnlineCircling::default();
+    let mut estimates: Vec<ThermalEstimate> = Vec::new();
+    let mut rejected_before = 0;
     for (t, i) in replay.ticks.iter().zip(&index) {
+        let n = &t.nav;
+        let start = online.push(TrackPoint {
+            t_s: n.header.sim_time_s(),
+            north_m: n.position_ned_m[0],
+            east_m: n.position_ned_m[1],
+            h_m: -n.position_ned_m[2],
+        });
+        if start && restarts {
+            rejected_before += est.rejected_inputs();
+            est = build();
+        }
         let tick = Tick {
-            index: t.nav.header.tick,
-            sim_time_ns: t.nav.header.sim_time_ns,
+            index: n.header.tick,
+            sim_time_ns: n.header.sim_time_ns,
         };
         let e = i.map(|i| &energies[i]);
-        if let Some(out) = est.step(tick, (e, Some(&t.nav))) {
+        if let Some(mut out) = est.step(tick, (e, Some(n))) {
+            out.header.seq = estimates.len() as u64;
             estimates.push(out);
         }
     }
     ReplayRecord {
-        estimator_rejected: est.rejected_inputs(),
+        estimator_rejected: rejected_before + est.rejected_inputs(),
         energies,
         estimates,
         energy_rejected,
