@@ -51,7 +51,7 @@ pub const FLYING_SPEED_MPS: f64 = 10.0;
 /// An engine noise level (`ENL`, 0..999) from which the engine is taken as running.
 pub const ENGINE_NOISE_ON: f64 = 500.0;
 /// A full turn for the wind must take at most this long, s.
-pub const MAX_TURN_S: f64 = 60.0;
+pub const MAX_TURN_S: f64 = 45.0;
 
 /// Which altitude the replay uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
@@ -171,13 +171,16 @@ fn flight_window(fixes: &[Fix], frame: &LocalFrame) -> Option<(usize, usize)> {
 /// The previous fix used: time, position, height, airspeed, heading.
 type Prev = (f64, [f64; 2], f64, Option<f64>, Option<f64>);
 
-/// Finds, online, the mean ground velocity over the last full turn.
+/// Finds, online, the mean ground velocity over the last full turn, taken while the
+/// glider is still turning that way at ≥ 5 °/s and the turn took ≤ [`MAX_TURN_S`]; the
+/// last one found is kept through straight flight.
 #[derive(Debug, Default)]
 struct WindFinder {
     /// (time, north, east, cumulative ground-track heading) of recent chords.
     recent: std::collections::VecDeque<(f64, f64, f64, f64)>,
     cum: f64,
-    last_track: Option<f64>,
+    /// Track heading (rad) and time of the last chord.
+    last_track: Option<(f64, f64)>,
     wind: [f64; 2],
 }
 
@@ -190,10 +193,13 @@ impl WindFinder {
     /// A chord ending at `t`, `p` with ground velocity `v`; returns the wind.
     fn push(&mut self, t: f64, p: [f64; 2], v: [f64; 2]) -> [f64; 2] {
         let track = v[1].atan2(v[0]);
-        if let Some(last) = self.last_track {
-            self.cum += wrap_pi(track - last);
+        let mut turn = 0.0;
+        if let Some((last, t_last)) = self.last_track {
+            turn = wrap_pi(track - last);
+            self.cum += turn;
+            turn /= (t - t_last).max(1e-3);
         }
-        self.last_track = Some(track);
+        self.last_track = Some((track, t));
         self.recent.push_back((t, p[0], p[1], self.cum));
         while self
             .recent
@@ -208,6 +214,12 @@ impl WindFinder {
         for j in (0..n.saturating_sub(1)).rev() {
             let (tj, nj, ej, cj) = self.recent[j];
             if (self.cum - cj).abs() >= tau {
+                // Only while still turning that way: a turn a while back, followed by
+                // straight flight, is not the air's motion now.
+                let sense = (self.cum - cj).signum();
+                if (turn * sense).to_degrees() < crate::circling::MIN_TURN_RATE_DEG_S {
+                    break;
+                }
                 let (tk, nk, ek, ck) = self.recent[j + 1];
                 // Interpolate the start of the turn between chords j and j + 1.
                 let target = self.cum - tau * (self.cum - cj).signum();
