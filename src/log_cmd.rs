@@ -47,7 +47,10 @@ pub enum LogCommand {
         #[arg(long, default_value = "plots")]
         out: PathBuf,
     },
-    /// One topic as CSV or JSON lines.
+    /// One topic as CSV or JSON lines; for a replayed flight (`updraft replay`) every
+    /// row also has its UTC time (`utc_s`, seconds of the flight's first day) and the
+    /// latitude/longitude of its positions (`lat_deg`, `lon_deg`; an estimate's centre
+    /// `centre_lat_deg`, `centre_lon_deg`).
     Export {
         file: PathBuf,
         /// Topic name, e.g. thermal/estimate (`updraft log info` lists them).
@@ -104,18 +107,38 @@ pub fn run(cmd: LogCommand) -> CliResult {
                 Format::Csv => ExportFormat::Csv,
                 Format::Jsonl => ExportFormat::Jsonl,
             };
+            // A replayed flight: every row also in UTC and latitude/longitude.
+            let geo = match updraft_log_replay::run::GeoReference::from_log(&log) {
+                Some(g) => Some(g?),
+                None => None,
+            };
+            let export = |w: &mut dyn Write| match &geo {
+                None => export_topic(&log, &topic, format, &mut &mut *w),
+                Some(g) => {
+                    let mut buf = Vec::new();
+                    let s = export_topic(&log, &topic, format, &mut buf)?;
+                    let geo_rows = match format {
+                        ExportFormat::Csv => updraft_log_replay::logs::add_geo_columns_csv(&buf, g),
+                        ExportFormat::Jsonl => {
+                            updraft_log_replay::logs::add_geo_columns_jsonl(&buf, g)
+                        }
+                    };
+                    w.write_all(&geo_rows.map_err(std::io::Error::other)?)?;
+                    Ok(s)
+                }
+            };
             let written = match &out {
                 Some(path) => {
                     let f = std::fs::File::create(path)
                         .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
                     let mut w = std::io::BufWriter::new(f);
-                    let s = export_topic(&log, &topic, format, &mut w);
+                    let s = export(&mut w);
                     s.and_then(|s| w.flush().map(|_| s).map_err(ExportError::Io))
                 }
                 None => {
                     let stdout = std::io::stdout();
                     let mut w = std::io::BufWriter::new(stdout.lock());
-                    let s = export_topic(&log, &topic, format, &mut w);
+                    let s = export(&mut w);
                     s.and_then(|s| w.flush().map(|_| s).map_err(ExportError::Io))
                 }
             };
@@ -322,6 +345,8 @@ pub struct LogSummary {
     pub estimate_latency: Timing,
     /// The estimator's own update time (from `update_time_us`).
     pub update_time: Timing,
+    /// A replayed real flight: the thermals found and the score against its circling.
+    pub replay: Option<updraft_log_replay::logs::ReplaySummary>,
     pub notes: Vec<String>,
 }
 
@@ -398,7 +423,16 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
         .filter_map(|(tick, e)| plant_ms.get(tick).map(|p| e - p))
         .collect();
     let update: Vec<f64> = estimates.iter().map(|e| e.update_time_us * 1e-3).collect();
+    let replay = match updraft_log_replay::logs::replay_summary(log, &nav, &estimates) {
+        Some(Ok(r)) => Some(r),
+        Some(Err(e)) => {
+            notes.push(e);
+            None
+        }
+        None => None,
+    };
     LogSummary {
+        replay,
         summary,
         truth_present: !truths.is_empty(),
         complete: log.is_complete(),
@@ -425,6 +459,12 @@ impl LogSummary {
                     "update_time": self.update_time,
                 }),
             );
+            if let Some(r) = &self.replay {
+                o.insert(
+                    "replay".into(),
+                    serde_json::to_value(r).expect("a replay summary serialises"),
+                );
+            }
             o.insert("notes".into(), self.notes.clone().into());
         }
         v
@@ -453,6 +493,9 @@ impl LogSummary {
             "  filter update time   {}\n",
             t(&self.update_time)
         ));
+        if let Some(r) = &self.replay {
+            s.push_str(&r.to_text());
+        }
         for n in &self.notes {
             s.push_str(&format!("  note: {n}\n"));
         }

@@ -11,11 +11,13 @@
 //! - [`circling`]: circling phases and turn centres, the flight's own reference;
 //! - [`score`]: predictive distances against the next turn and the persistence
 //!   baseline, time to lock, reference-thermal CSVs;
-//! - [`thermals`]: the thermals an estimator found (episodes of lock).
+//! - [`thermals`]: the thermals an estimator found (episodes of lock);
+//! - [`logs`]: what `updraft log summary` and `log export` add for a replayed flight.
 
 pub mod circling;
 pub mod frame;
 pub mod igc;
+pub mod logs;
 pub mod polar;
 pub mod replay;
 pub mod run;

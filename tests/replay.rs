@@ -1,0 +1,120 @@
+//! `updraft replay` on a real flight, then `updraft log` on what it wrote.
+
+mod common;
+
+use common::updraft;
+
+#[test]
+fn a_real_flight_replays_scores_and_exports_in_utc_and_lat_lon() {
+    let dir = std::env::temp_dir().join(format!("updraft-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let igc = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/igc/olsztyn.igc");
+    let out = dir.join("r.mcap");
+    let o = updraft(&[
+        "replay",
+        igc,
+        "--filters",
+        "centroid,ekf",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["phases"].as_array().unwrap().len(), 28);
+    assert_eq!(j["used_tas"], true);
+    assert_eq!(j["filters"].as_array().unwrap().len(), 2);
+    let centroid = &j["filters"][0];
+    assert_eq!(centroid["filter"], "centroid");
+    // The centroid locks on 22 of the 23 phases of ≥ 3 turns within 45 s, and predicts
+    // the next turn's centre better than persistence.
+    assert_eq!(centroid["score"]["long_phases"], 23);
+    assert!(
+        centroid["score"]["long_phases_locked_in_time"]
+            .as_u64()
+            .unwrap()
+            >= 20
+    );
+    let med = centroid["score"]["estimate"]["median_m"].as_f64().unwrap();
+    let pers = centroid["score"]["persistence"]["median_m"]
+        .as_f64()
+        .unwrap();
+    assert!(med < pers, "{med} vs persistence {pers}");
+    let log = dir.join("r-centroid.mcap");
+    assert!(log.exists() && dir.join("r-ekf.mcap").exists());
+
+    let s = updraft(&["log", "summary", log.to_str().unwrap(), "--json"]);
+    let s: serde_json::Value = serde_json::from_slice(&s.stdout).unwrap();
+    assert_eq!(s["truth_present"], false);
+    assert_eq!(s["replay"]["circling_phases"], 28);
+    let found = s["replay"]["thermals_found"].as_array().unwrap();
+    assert!(found.len() >= 10, "{}", found.len());
+    for t in found {
+        let (lat, lon) = (
+            t["centre_start_lat_lon_deg"][0].as_f64().unwrap(),
+            t["centre_start_lat_lon_deg"][1].as_f64().unwrap(),
+        );
+        // Around Olsztyn, during the flight (UTC 10:16-15:12).
+        assert!(
+            (53.0..54.5).contains(&lat) && (19.5..21.5).contains(&lon),
+            "{t}"
+        );
+        let utc = t["start_utc_s"].as_f64().unwrap();
+        assert!((36_900.0..54_800.0).contains(&utc), "{t}");
+    }
+
+    let e = updraft(&[
+        "log",
+        "export",
+        log.to_str().unwrap(),
+        "--topic",
+        "sensors/nav",
+    ]);
+    let text = String::from_utf8(e.stdout).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (u, la, lo) = (col("utc_s"), col("lat_deg"), col("lon_deg"));
+    let first: Vec<&str> = lines.next().unwrap().split(',').collect();
+    // The first tick is the second fix in flight: 10:17:0x UTC at the airfield.
+    let utc: f64 = first[u].parse().unwrap();
+    assert!((37_020.0..37_040.0).contains(&utc), "{utc}");
+    let lat: f64 = first[la].parse().unwrap();
+    let lon: f64 = first[lo].parse().unwrap();
+    assert!(
+        (lat - 53.7716).abs() < 0.01 && (lon - 20.4193).abs() < 0.01,
+        "{lat} {lon}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_input_is_a_named_error() {
+    let dir = std::env::temp_dir().join(format!("updraft-replay-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let garbage = dir.join("g.igc");
+    std::fs::write(&garbage, b"\x00\x01 not an igc file\nBxxxx\n").unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_updraft"))
+        .args(["replay", garbage.to_str().unwrap(), "--out"])
+        .arg(dir.join("g.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no valid fix (B record) in 2 lines (1 malformed"),
+        "{err}"
+    );
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_updraft"))
+        .args([
+            "replay",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/igc/olsztyn.igc"),
+        ])
+        .args(["--polar", "glider-x", "--out"])
+        .arg(dir.join("g.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("unknown polar `glider-x`"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
