@@ -91,7 +91,15 @@ pub fn run(cmd: LogCommand) -> CliResult {
             if log.message_count() == 0 {
                 return Err(format!("{} holds no messages to plot", file.display()).into());
             }
-            for f in flight_plots(&log, &out)? {
+            let mut files = flight_plots(&log, &out)?;
+            // A replayed flight: the thermals found and the turn centres on the map.
+            let nav = log.read_sorted::<NavState>();
+            let estimates = log.read_sorted::<ThermalEstimate>();
+            if let Some(r) = updraft_log_replay::logs::replay_summary(&log, &nav, &estimates) {
+                updraft_log_replay::logs::replay_map(&log, &r?, &out)?;
+            }
+            files.dedup();
+            for f in files {
                 out::println(format_args!("wrote {}", f.display()))?;
             }
             Ok(())

@@ -84,6 +84,18 @@ fn a_real_flight_replays_scores_and_exports_in_utc_and_lat_lon() {
         (lat - 53.7716).abs() < 0.01 && (lon - 20.4193).abs() < 0.01,
         "{lat} {lon}"
     );
+    let plots = dir.join("plots");
+    let p = updraft(&[
+        "log",
+        "plot",
+        log.to_str().unwrap(),
+        "--out",
+        plots.to_str().unwrap(),
+    ]);
+    let listed = String::from_utf8(p.stdout).unwrap();
+    assert_eq!(listed.lines().count(), 4, "{listed}");
+    let svg = std::fs::read_to_string(plots.join("map.svg")).unwrap();
+    assert!(svg.contains("thermals found") && svg.contains("turn centres"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

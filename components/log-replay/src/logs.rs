@@ -216,3 +216,54 @@ pub fn add_geo_columns_jsonl(text: &[u8], geo: &GeoReference) -> Result<Vec<u8>,
     }
     Ok(out)
 }
+
+/// `updraft log plot`'s map for a replayed flight: the flight's own map (track,
+/// estimated centre) with the turn centres of its circling (the reference) and the
+/// thermals found (where each lock began and ended) drawn on it. Writes `map.png` and
+/// `map.svg` into `out_dir`.
+pub fn replay_map(
+    log: &FlightLog,
+    summary: &ReplaySummary,
+    out_dir: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, updraft_flight_recorder::plot::PlotError> {
+    use plotters::style::RGBColor;
+    use updraft_flight_recorder::plot::{Mark, Series, flight, map_plot};
+    let d = flight::FlightData::from_log(log);
+    let mut fig = flight::map_figure(&d);
+    fig.title = format!("{} — thermals on the track", fig.title);
+    let centres: Vec<(f64, f64)> = summary
+        .phases
+        .iter()
+        .flat_map(|p| p.turns.iter().map(|t| (t.centre_ne_m[1], t.centre_ne_m[0])))
+        .collect();
+    fig.series.push(
+        Series::line(
+            "turn centres (circling reference)",
+            centres,
+            RGBColor(0, 150, 0),
+        )
+        .with_mark(Mark::Dots)
+        .with_width(3),
+    );
+    let found: Vec<(f64, f64)> = summary
+        .thermals_found
+        .iter()
+        .flat_map(|t| {
+            let f = &t.found;
+            [
+                (f.centre_start_ne_m[1], f.centre_start_ne_m[0]),
+                (f.centre_end_ne_m[1], f.centre_end_ne_m[0]),
+            ]
+        })
+        .collect();
+    fig.series.push(
+        Series::line(
+            "thermals found (lock start and end)",
+            found,
+            RGBColor(200, 0, 160),
+        )
+        .with_mark(Mark::Dots)
+        .with_width(5),
+    );
+    map_plot(&out_dir.join("map"), &fig)
+}
