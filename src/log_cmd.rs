@@ -50,7 +50,10 @@ pub enum LogCommand {
         #[arg(long)]
         force: bool,
     },
-    /// One topic as CSV or JSON lines.
+    /// One topic as CSV or JSON lines; for a replayed flight (`updraft replay`) every
+    /// row also has its UTC time (`utc_s`, seconds of the flight's first day) and the
+    /// latitude/longitude of its positions (`lat_deg`, `lon_deg`; an estimate's centre
+    /// `centre_lat_deg`, `centre_lon_deg`).
     Export {
         file: PathBuf,
         /// Topic name, e.g. thermal/estimate (`updraft log info` lists them).
@@ -115,7 +118,14 @@ pub fn run(cmd: LogCommand) -> CliResult {
                     force,
                 )?);
             }
-            for f in flight_plots(&log, &out)? {
+            let mut files = flight_plots(&log, &out)?;
+            // A replayed flight: the thermals found and the turn centres on the map.
+            if let Some(r) = replay_summary(&log) {
+                files.extend(updraft_log_replay::logs::replay_map(&log, &r?, &out)?);
+            }
+            files.sort();
+            files.dedup();
+            for f in files {
                 out::println(format_args!("wrote {}", f.display()))?;
             }
             Ok(())
@@ -132,17 +142,37 @@ pub fn run(cmd: LogCommand) -> CliResult {
                 Format::Csv => ExportFormat::Csv,
                 Format::Jsonl => ExportFormat::Jsonl,
             };
+            // A replayed flight: every row also in UTC and latitude/longitude.
+            let geo = match updraft_log_replay::run::GeoReference::from_log(&log) {
+                Some(g) => Some(g?),
+                None => None,
+            };
+            let export = |w: &mut dyn Write| match &geo {
+                None => export_topic(&log, &topic, format, &mut &mut *w),
+                Some(g) => {
+                    let mut buf = Vec::new();
+                    let s = export_topic(&log, &topic, format, &mut buf)?;
+                    let geo_rows = match format {
+                        ExportFormat::Csv => updraft_log_replay::logs::add_geo_columns_csv(&buf, g),
+                        ExportFormat::Jsonl => {
+                            updraft_log_replay::logs::add_geo_columns_jsonl(&buf, g)
+                        }
+                    };
+                    w.write_all(&geo_rows.map_err(std::io::Error::other)?)?;
+                    Ok(s)
+                }
+            };
             let written = match &out {
                 Some(path) => {
                     let f = updraft_interfaces::files::create_new(path, force)?;
                     let mut w = std::io::BufWriter::new(f);
-                    let s = export_topic(&log, &topic, format, &mut w);
+                    let s = export(&mut w);
                     s.and_then(|s| w.flush().map(|_| s).map_err(ExportError::Io))
                 }
                 None => {
                     let stdout = std::io::stdout();
                     let mut w = std::io::BufWriter::new(stdout.lock());
-                    let s = export_topic(&log, &topic, format, &mut w);
+                    let s = export(&mut w);
                     s.and_then(|s| w.flush().map(|_| s).map_err(ExportError::Io))
                 }
             };
@@ -454,6 +484,8 @@ pub struct LogSummary {
     pub estimate_latency: Timing,
     /// The estimator's own update time (from `update_time_us`).
     pub update_time: Timing,
+    /// A replayed real flight: the thermals found and the score against its circling.
+    pub replay: Option<updraft_log_replay::logs::ReplaySummary>,
     pub notes: Vec<String>,
 }
 
@@ -549,7 +581,16 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
         }
     }
     let update = update.into_inner();
+    let replay = match replay_summary(log) {
+        Some(Ok(r)) => Some(r),
+        Some(Err(e)) => {
+            notes.push(e);
+            None
+        }
+        None => None,
+    };
     LogSummary {
+        replay,
         summary,
         truth_present,
         complete: log.is_complete(),
@@ -576,6 +617,12 @@ impl LogSummary {
                     "update_time": self.update_time,
                 }),
             );
+            if let Some(r) = &self.replay {
+                o.insert(
+                    "replay".into(),
+                    serde_json::to_value(r).expect("a replay summary serialises"),
+                );
+            }
             o.insert("notes".into(), self.notes.clone().into());
         }
         v
@@ -604,11 +651,29 @@ impl LogSummary {
             "  filter update time   {}\n",
             t(&self.update_time)
         ));
+        if let Some(r) = &self.replay {
+            s.push_str(&r.to_text());
+        }
         for n in &self.notes {
             s.push_str(&format!("  note: {n}\n"));
         }
         s
     }
+}
+
+/// The replay part of a summary, for a replayed (georeferenced) flight only; `None`
+/// for any other log. A replayed flight's navigation and estimates are read into
+/// memory (one fix per second or slower: a day's flight is a few MB).
+fn replay_summary(
+    log: &FlightLog,
+) -> Option<Result<updraft_log_replay::logs::ReplaySummary, String>> {
+    // Cheap: the georeference is metadata; its errors are the summary's to report.
+    updraft_log_replay::run::GeoReference::from_log(log)
+        .is_some()
+        .then_some(())?;
+    let nav = log.read_sorted::<NavState>();
+    let estimates = log.read_sorted::<ThermalEstimate>();
+    updraft_log_replay::logs::replay_summary(log, &nav, &estimates)
 }
 
 #[cfg(test)]

@@ -23,6 +23,7 @@ mod mavlink_args;
 mod model_cmd;
 mod process;
 mod progress;
+mod replay_cmd;
 mod run_cmd;
 mod scenario_args;
 mod scenario_cmd;
@@ -138,6 +139,9 @@ enum Command {
     Scenario(scenario_cmd::ScenarioCommand),
     /// Run a scenario in-process (every core in one loop) and print its summary.
     Sim(sim_cmd::SimArgs),
+    /// Replay a real flight (IGC) through the estimators in one process: MCAP logs and
+    /// the score against the flight's own circling.
+    Replay(replay_cmd::ReplayArgs),
 }
 
 /// `updraft campaign [OPTIONS] --out DIR` or `updraft campaign merge DIR...`.
@@ -195,6 +199,7 @@ fn run(cli: Cli) -> CliResult<ExitCode> {
         Command::Model(c) => done(model_cmd::run(c)),
         Command::Scenario(c) => done(scenario_cmd::run(c)),
         Command::Sim(a) => done(sim_cmd::run(a)),
+        Command::Replay(a) => done(replay_cmd::run(a)),
     }
 }
 
@@ -213,7 +218,10 @@ mod tests {
         for c in ComponentId::value_variants() {
             assert_eq!(ComponentId::from_str(c.name(), false), Ok(*c));
         }
-        assert_eq!(ComponentId::value_variants().len(), ComponentId::ALL.len());
+        assert_eq!(
+            ComponentId::value_variants().len(),
+            ComponentId::PROCESSES.len()
+        );
     }
 
     #[test]

@@ -17,7 +17,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::fmt;
 use std::io::Read;
 use std::marker::PhantomData;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use mcap::records::{Record, op};
@@ -129,11 +129,29 @@ pub struct TopicRead<T> {
     pub first_error: Option<DecodeError>,
 }
 
-/// Where the file's bytes are: walked again by every message iterator.
+/// Where the file's bytes are: walked again by every message iterator. A file is
+/// kept open, so the log reads the file it opened even if the path is removed or
+/// replaced meanwhile.
 #[derive(Debug, Clone)]
 enum Source {
     Memory(Arc<[u8]>),
-    File(PathBuf),
+    File(Arc<std::fs::File>),
+}
+
+/// A reader of an open file from its start, by positional reads (every iterator has
+/// its own position on the one shared handle).
+struct FileFromStart {
+    file: Arc<std::fs::File>,
+    pos: u64,
+}
+
+impl Read for FileFromStart {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        use std::os::unix::fs::FileExt;
+        let n = self.file.read_at(buf, self.pos)?;
+        self.pos += n as u64;
+        Ok(n)
+    }
 }
 
 impl Default for Source {
@@ -146,9 +164,12 @@ impl Source {
     fn reader(&self) -> std::io::Result<Box<dyn Read>> {
         Ok(match self {
             Self::Memory(b) => Box::new(std::io::Cursor::new(b.clone())),
-            Self::File(p) => Box::new(std::io::BufReader::with_capacity(
+            Self::File(f) => Box::new(std::io::BufReader::with_capacity(
                 1 << 16,
-                std::fs::File::open(p)?,
+                FileFromStart {
+                    file: f.clone(),
+                    pos: 0,
+                },
             )),
         })
     }
@@ -174,15 +195,25 @@ impl FlightLog {
     /// file). Errors only if it cannot be read, is not a regular file, or is not MCAP.
     pub fn open(path: &Path) -> Result<Self, LogError> {
         let io = |e| LogError::Io(path.display().to_string(), e);
-        let meta = std::fs::metadata(path).map_err(io)?;
-        if !meta.is_file() {
+        // Checked by path first (opening a FIFO would block), then on the handle.
+        let regular = |m: &std::fs::Metadata| m.is_file();
+        let mut f = match std::fs::metadata(path).map_err(io)? {
+            m if regular(&m) => std::fs::File::open(path).map_err(io)?,
+            _ => {
+                return Err(LogError::NotMcap(format!(
+                    "{} is not a regular file",
+                    path.display()
+                )));
+            }
+        };
+        let meta = f.metadata().map_err(io)?;
+        if !regular(&meta) {
             return Err(LogError::NotMcap(format!(
                 "{} is not a regular file",
                 path.display()
             )));
         }
         let size = usize::try_from(meta.len()).unwrap_or(usize::MAX);
-        let mut f = std::fs::File::open(path).map_err(io)?;
         let mut head = Vec::with_capacity(mcap::MAGIC.len());
         (&mut f)
             .take(mcap::MAGIC.len() as u64)
@@ -199,7 +230,7 @@ impl FlightLog {
         Self::walk(
             &head,
             size,
-            Source::File(path.to_path_buf()),
+            Source::File(Arc::new(f)),
             mcap::read::footer(&tail).is_ok(),
         )
     }
