@@ -576,6 +576,7 @@ pub(crate) mod tests {
             } else {
                 UpdraftModel::Gaussian
             },
+            thermal_count: None,
         }))
     }
 

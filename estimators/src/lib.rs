@@ -18,9 +18,10 @@ pub mod bench;
 
 use updraft_baselines::{centroid::LiftCentroid, ekf::SoaringEkf, peak::PeakLift};
 use updraft_interfaces::{
-    Component, EnergyRate, EstimatorKind, NavState, Particle, Scenario, ThermalEstimate, Tick,
-    streams,
+    Component, EnergyRate, EstimatorKind, GuidanceMode, NavState, Particle, Scenario,
+    ThermalEstimate, Tick, streams,
 };
+use updraft_models::{LiftTrigger, TriggerEvent};
 use updraft_thermal_rapf::ThermalFilter;
 
 pub use updraft_interfaces::ThermalEstimator;
@@ -29,11 +30,18 @@ pub use updraft_interfaces::ThermalEstimator;
 /// (`filter.*`, the aircraft's mass) and, for those that draw random numbers, the
 /// `streams::FILTER` stream of `scenario.seed`.
 pub fn build(scenario: &Scenario) -> Box<dyn ThermalEstimator> {
+    build_seeded(
+        scenario,
+        streams::derive_seed(scenario.seed, streams::FILTER),
+    )
+}
+
+/// [`build`] with the random stream's seed given.
+fn build_seeded(scenario: &Scenario, seed: u64) -> Box<dyn ThermalEstimator> {
     let f = &scenario.filter;
     let mass_kg = scenario.aircraft.mass_kg;
     match f.kind {
         EstimatorKind::Pf | EstimatorKind::Apf | EstimatorKind::Rpf | EstimatorKind::Rapf => {
-            let seed = streams::derive_seed(scenario.seed, streams::FILTER);
             Box::new(ThermalFilter::new(f, mass_kg, seed))
         }
         EstimatorKind::Ekf => Box::new(SoaringEkf::new(f, mass_kg)),
@@ -44,10 +52,39 @@ pub fn build(scenario: &Scenario) -> Box<dyn ThermalEstimator> {
 
 /// The estimator as a component core: the `EnergyRate` of a tick and the `NavState`
 /// it was computed from in, a `ThermalEstimate` out when the estimator updated.
+///
+/// With `guidance.mode = "soar"` and `guidance.soar.restart_estimator`, it runs the
+/// soaring state machine's lift trigger ([`LiftTrigger`], the same keys, the same
+/// readings as the guidance's) and restarts its estimator — a fresh one, whose
+/// particles are generated around the aircraft at its first measurement (the paper's
+/// IV.E) — when the trigger fires unless its latest estimate is trusted
+/// (`filter.lock_trust`) and the aircraft is within [`RESTART_NEAR_M`] or its r2 of it.
 #[derive(Debug)]
 pub struct Estimator {
     kind: EstimatorKind,
     inner: Box<dyn ThermalEstimator>,
+    restart: Option<Restart>,
+}
+
+/// A trigger near a trusted estimate (closer than this or its r2) does not restart it, m.
+pub const RESTART_NEAR_M: f64 = 150.0;
+
+/// The estimator's restart on the lift trigger.
+#[derive(Debug)]
+struct Restart {
+    scenario: Scenario,
+    trigger: LiftTrigger,
+    last: Option<ThermalEstimate>,
+    restarts: u64,
+    /// Rejected measurements of the estimators replaced.
+    rejected_before: u64,
+}
+
+impl Estimator {
+    /// Times the estimator was restarted by the lift trigger.
+    pub fn restarts(&self) -> u64 {
+        self.restart.as_ref().map_or(0, |r| r.restarts)
+    }
 }
 
 impl Estimator {
@@ -72,9 +109,18 @@ impl Component for Estimator {
     type Error = std::convert::Infallible;
 
     fn from_scenario(scenario: &Scenario) -> Result<Self, Self::Error> {
+        let g = &scenario.guidance;
+        let restart = (g.mode == GuidanceMode::Soar && g.soar.restart_estimator).then(|| Restart {
+            scenario: scenario.clone(),
+            trigger: LiftTrigger::new(g.soar.trigger_mps, g.soar.trigger_s, g.soar.trigger_tau_s),
+            last: None,
+            restarts: 0,
+            rejected_before: 0,
+        });
         Ok(Self {
             kind: scenario.filter.kind,
             inner: build(scenario),
+            restart,
         })
     }
     /// Called only with both inputs does it reach the estimator; `tick` is not read
@@ -84,13 +130,37 @@ impl Component for Estimator {
         _tick: Tick,
         (energy, nav): (Option<&EnergyRate>, Option<&NavState>),
     ) -> Option<ThermalEstimate> {
-        match (energy, nav) {
-            (Some(e), Some(n)) => self.inner.handle(e, n),
-            _ => None,
+        let (Some(e), Some(n)) = (energy, nav) else {
+            return None;
+        };
+        if let Some(r) = &mut self.restart
+            && r.trigger.update(e.netto_mps, e.header.sim_time_ns) == TriggerEvent::Fired
+        {
+            let p = [n.position_ned_m[0], n.position_ned_m[1]];
+            let near_trusted = r.last.is_some_and(|l| {
+                l.trust >= r.scenario.filter.lock_trust
+                    && (l.state_mean[0] - p[0]).hypot(l.state_mean[1] - p[1])
+                        < RESTART_NEAR_M.max(l.r2_m)
+            });
+            if !near_trusted && p.iter().all(|v| v.is_finite()) {
+                r.restarts += 1;
+                r.rejected_before += self.inner.rejected_measurements();
+                let seed = streams::derive_seed(
+                    streams::derive_seed(r.scenario.seed, streams::FILTER),
+                    r.restarts,
+                );
+                self.inner = build_seeded(&r.scenario, seed);
+                r.last = None;
+            }
         }
+        let out = self.inner.handle(e, n);
+        if let (Some(r), Some(o)) = (&mut self.restart, &out) {
+            r.last = Some(*o);
+        }
+        out
     }
     fn rejected_inputs(&self) -> u64 {
-        self.inner.rejected_measurements()
+        self.inner.rejected_measurements() + self.restart.as_ref().map_or(0, |r| r.rejected_before)
     }
 }
 

@@ -22,7 +22,7 @@ impl Embedded {
 }
 
 /// Every embedded scenario, `default` first.
-pub const EMBEDDED: [Embedded; 2] = [
+pub const EMBEDDED: [Embedded; 3] = [
     Embedded {
         name: "default",
         description: "the paper's simulation: one thermal at Allen's means (zi 1401 m, w* 2.56 m/s), random passes, RAPF 600",
@@ -32,6 +32,11 @@ pub const EMBEDDED: [Embedded; 2] = [
         name: "climatology",
         description: "the default, but every run draws its thermal (zi, w*, height, drift and wind, gains, truth model) from its seed",
         toml: include_str!("../scenarios/climatology.toml"),
+    },
+    Embedded {
+        name: "soaring",
+        description: "the soaring loop on its own: 30 min, 4 km, 1-4 drawn thermals with lifetimes, realistic sensors, a random start, the soar state machine",
+        toml: include_str!("../scenarios/soaring.toml"),
     },
 ];
 
@@ -71,6 +76,10 @@ mod tests {
         want.thermal_field.draw = Some(DrawConfig::default());
         assert_eq!(embedded("climatology").unwrap().scenario().unwrap(), want);
         assert!(embedded("nope").is_none());
-        assert_eq!(embedded_names(), "default, climatology");
+        assert_eq!(embedded_names(), "default, climatology, soaring");
+        let s = embedded("soaring").unwrap().scenario().unwrap();
+        assert_eq!(s.guidance.mode, crate::GuidanceMode::Soar);
+        assert_eq!(s.duration_s, 1800.0);
+        assert_eq!(s.thermal_field.draw.as_ref().unwrap().thermals_max, 4);
     }
 }

@@ -304,13 +304,97 @@ pub struct ParticleCloudHeader {
 pub mod guidance_code {
     pub const RANDOM_PASSES: u32 = 0;
     pub const CENTRING: u32 = 1;
+    /// The soaring state machine (`guidance.mode = "soar"`); its state is
+    /// [`GuidanceCommand::state`].
+    pub const SOAR: u32 = 2;
+}
+
+/// States of the soaring state machine, as carried in [`GuidanceCommand::state`].
+pub mod soar_state {
+    /// Not the soaring state machine (the paper's modes).
+    pub const NONE: u32 = 0;
+    /// Cruising a search pattern over the region under motor.
+    pub const SEARCH: u32 = 1;
+    /// Lift above the trigger threshold, not yet for the trigger's time.
+    pub const DETECT: u32 = 2;
+    /// Passes through a grid on the estimate until its trust is high.
+    pub const IDENTIFY: u32 = 3;
+    /// Orbiting the estimate.
+    pub const CENTRE: u32 = 4;
+    /// Flying away from the thermal just left, back to search after.
+    pub const LEAVE: u32 = 5;
+    /// The state's name (`"?"` for an unknown code).
+    pub fn name(code: u32) -> &'static str {
+        match code {
+            NONE => "none",
+            SEARCH => "search",
+            DETECT => "detect",
+            IDENTIFY => "identify",
+            CENTRE => "centre",
+            LEAVE => "leave",
+            _ => "?",
+        }
+    }
+}
+
+/// Why the soaring state machine made its last transition, as carried in
+/// [`GuidanceCommand::reason`].
+pub mod soar_reason {
+    /// No transition yet (or not the soaring state machine).
+    pub const NONE: u32 = 0;
+    /// The flight started: search.
+    pub const START: u32 = 1;
+    /// The filtered netto rose above the trigger threshold: detect.
+    pub const LIFT_RISING: u32 = 2;
+    /// The netto fell back below the threshold before the trigger's time: search.
+    pub const LIFT_LOST: u32 = 3;
+    /// The lift trigger fired (threshold held for its time): identify.
+    pub const LIFT_TRIGGER: u32 = 4;
+    /// The estimate's trust reached `guidance.trust_enter`: centre.
+    pub const TRUST_REACHED: u32 = 5;
+    /// Trust below `guidance.trust_exit` for `soar.exit_low_trust_s`: leave.
+    pub const TRUST_LOST: u32 = 6;
+    /// The climb rate over `soar.exit_climb_window_s` fell below `soar.exit_climb_mps`.
+    pub const WEAK_CLIMB: u32 = 7;
+    /// The height reached `soar.ceiling_m`.
+    pub const CEILING: u32 = 8;
+    /// Centring lasted `soar.centre_time_limit_s`.
+    pub const TIME_LIMIT: u32 = 9;
+    /// Identify lasted `soar.identify_timeout_s` without trust.
+    pub const IDENTIFY_TIMEOUT: u32 = 10;
+    /// No estimate for `soar.estimator_timeout_s`: back to search (the fallback).
+    pub const ESTIMATOR_SILENT: u32 = 11;
+    /// The thermal left is far enough behind: search.
+    pub const CLEAR_OF_THERMAL: u32 = 12;
+    /// The thermal drifted to the region's margin (`soar.region_margin_m`): leave.
+    pub const REGION_EDGE: u32 = 13;
+    /// The reason's name (`"?"` for an unknown code).
+    pub fn name(code: u32) -> &'static str {
+        match code {
+            NONE => "none",
+            START => "start",
+            LIFT_RISING => "lift-rising",
+            LIFT_LOST => "lift-lost",
+            LIFT_TRIGGER => "lift-trigger",
+            TRUST_REACHED => "trust-reached",
+            TRUST_LOST => "trust-lost",
+            WEAK_CLIMB => "weak-climb",
+            CEILING => "ceiling",
+            TIME_LIMIT => "time-limit",
+            IDENTIFY_TIMEOUT => "identify-timeout",
+            ESTIMATOR_SILENT => "estimator-silent",
+            CLEAR_OF_THERMAL => "clear-of-thermal",
+            REGION_EDGE => "region-edge",
+            _ => "?",
+        }
+    }
 }
 
 /// What guidance asks of the autopilot.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("updraft.GuidanceCommand.v1")]
+#[type_name("updraft.GuidanceCommand.v2")]
 #[repr(C)]
 pub struct GuidanceCommand {
     pub header: Header,
@@ -324,6 +408,17 @@ pub struct GuidanceCommand {
     pub target_ne_m: [f64; 2],
     /// Orbit radius in centring, m (0 otherwise).
     pub orbit_radius_m: f64,
+    /// State of the soaring state machine, see [`soar_state`] (0 in the paper's modes).
+    pub state: u32,
+    /// Why the state machine made its last transition, see [`soar_reason`].
+    pub reason: u32,
+    /// Sim time of the last transition, ns.
+    pub state_since_ns: u64,
+    /// Thermals remembered (left, and not revisited yet).
+    pub remembered_thermals: u32,
+    /// Whether guidance has fallen back because the estimator is silent (no estimate
+    /// for `guidance.soar.estimator_timeout_s`); its `Health` is then degraded.
+    pub estimator_silent: bool,
 }
 
 /// Component identities, as carried in [`Health::component`].

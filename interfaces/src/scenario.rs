@@ -202,6 +202,12 @@ pub struct ThermalConfig {
     pub radius_gain: f64,
     /// Gain on the updraft strength. Default 1.
     pub strength_gain: f64,
+    /// When the thermal appears, s of sim time (its `x_m`, `y_m` are where it is
+    /// then; it does not move before). Default 0.
+    pub appear_s: f64,
+    /// How long it lives from `appear_s`, s: its strength rises over the first
+    /// quarter (at most 120 s) and decays over the last; 0 = for ever. Default 0.
+    pub lifetime_s: f64,
 }
 
 impl Default for ThermalConfig {
@@ -215,6 +221,8 @@ impl Default for ThermalConfig {
             wstar_mps: crate::physics::WSTAR_MEAN_MPS,
             radius_gain: 1.0,
             strength_gain: 1.0,
+            appear_s: 0.0,
+            lifetime_s: 0.0,
         }
     }
 }
@@ -363,6 +371,21 @@ pub struct DrawConfig {
     /// Truth models drawn from, each equally likely (no repeats). Default all three:
     /// `["allen-reference", "allen-printed", "gaussian"]`.
     pub truth_models: Vec<UpdraftModel>,
+    /// Fewest thermals drawn (with `thermals_max`; 0 = the listed thermals, at the
+    /// listed places). Default 0.
+    pub thermals_min: u32,
+    /// Most thermals drawn, ≤ 4: the number is uniform in `[thermals_min,
+    /// thermals_max]`, each placed uniformly over the region less 500 m at mid-life
+    /// (the first one's mid-life within the run's first half). Default 0.
+    pub thermals_max: u32,
+    /// Shortest drawn thermal lifetime, s (with `thermals_max`; 0 = for ever). Default 0.
+    pub lifetime_min_s: f64,
+    /// Longest drawn thermal lifetime, s; each appears uniformly in `[-lifetime / 2,
+    /// duration - lifetime / 2]`. Default 0.
+    pub lifetime_max_s: f64,
+    /// Start the aircraft at a uniform place over the region less 500 m, with a
+    /// uniform heading. Default false.
+    pub random_start: bool,
 }
 
 impl Default for DrawConfig {
@@ -383,6 +406,11 @@ impl Default for DrawConfig {
             gain_tau_min_s: 30.0,
             gain_tau_max_s: 120.0,
             truth_models: UpdraftModel::ALL.to_vec(),
+            thermals_min: 0,
+            thermals_max: 0,
+            lifetime_min_s: 0.0,
+            lifetime_max_s: 0.0,
+            random_start: false,
         }
     }
 }
@@ -420,6 +448,9 @@ pub struct Drawn {
     pub gain_tau_s: f64,
     /// The truth model.
     pub truth_model: UpdraftModel,
+    /// Number of thermals drawn (absent when the listed ones were used).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thermal_count: Option<u32>,
 }
 
 /// Sensor noise preset.
@@ -768,6 +799,23 @@ pub enum GuidanceMode {
     Centring,
     /// Random passes until the estimate's trust is high, centring while it stays high.
     Auto,
+    /// The soaring state machine (`[guidance.soar]`): search, detect, identify,
+    /// centre, leave; no truth in the loop unless `target = truth` (the oracle).
+    Soar,
+}
+
+/// Search patterns of the soaring state machine.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum SearchPattern {
+    /// Parallel legs across the region, `leg_spacing_m` apart, back and forth.
+    #[default]
+    LawnMower,
+    /// A square spiral out from where the search starts, legs growing by
+    /// `leg_spacing_m` every second leg.
+    ExpandingSquare,
+    /// Waypoints drawn uniformly over the region.
+    RandomLegs,
 }
 
 /// What the random-passes grid moves with.
@@ -799,6 +847,91 @@ pub struct GuidanceConfig {
     pub trust_enter: f64,
     /// Trust below which `auto` leaves centring. Default 0.5.
     pub trust_exit: f64,
+    /// The soaring state machine's settings (`mode = "soar"`).
+    pub soar: SoarConfig,
+}
+
+/// `[guidance.soar]`: the soaring state machine (`guidance.mode = "soar"`). The lift
+/// trigger is ArduPilot's soaring mode's: the netto climb rate `Ėa / (m g)`, low-passed,
+/// above a threshold for a time. `trust_enter` / `trust_exit` of `[guidance]` open and
+/// close centring.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct SoarConfig {
+    /// Search pattern. Default `lawn-mower`.
+    pub pattern: SearchPattern,
+    /// Spacing of the search legs, m. Default 300.
+    pub leg_spacing_m: f64,
+    /// The search and identify waypoints stay this far inside the region's edge, m.
+    /// Default 300.
+    pub region_margin_m: f64,
+    /// Lift trigger threshold on the low-passed netto climb rate, m/s. Default 0.7
+    /// (ArduPilot's `SOAR_VSPEED`).
+    pub trigger_mps: f64,
+    /// Time the filtered netto must stay above the threshold, s. Default 2.
+    pub trigger_s: f64,
+    /// Time constant of the netto low-pass, s. Default 1.
+    pub trigger_tau_s: f64,
+    /// Restart the estimator when the trigger fires away from a trusted estimate
+    /// (particles generated around the aircraft, the paper's IV.E). Default true.
+    pub restart_estimator: bool,
+    /// Side of the identify grid at the start, m. Default 100.
+    pub identify_grid_m: f64,
+    /// Largest side of the identify grid, m. Default 300.
+    pub identify_grid_max_m: f64,
+    /// The grid widens by ×1.5 every this long while trust stays low, s. Default 30.
+    pub identify_widen_s: f64,
+    /// Identify gives up after this long without reaching `trust_enter`, s. Default 120.
+    pub identify_timeout_s: f64,
+    /// Leave when trust stays below `trust_exit` this long, s. Default 10.
+    pub exit_low_trust_s: f64,
+    /// Leave when the climb rate over `exit_climb_window_s` falls below this, m/s.
+    /// Default 0.2.
+    pub exit_climb_mps: f64,
+    /// Window of that climb rate (checked once centring lasted that long), s.
+    /// Default 60.
+    pub exit_climb_window_s: f64,
+    /// Leave at this height, m above ground. Default 1000.
+    pub ceiling_m: f64,
+    /// Leave after centring this long, s. Default 900.
+    pub centre_time_limit_s: f64,
+    /// After leaving, fly until this far from the thermal left, m. Default 400.
+    pub leave_distance_m: f64,
+    /// A trigger within this distance of a remembered thermal (where its drift has
+    /// taken it) is ignored until `revisit_after_s` has passed, m. Default 250.
+    pub avoid_radius_m: f64,
+    /// A remembered thermal may be revisited after this long, s. Default 300.
+    pub revisit_after_s: f64,
+    /// No estimate for this long while identifying or centring: back to search and
+    /// `Health` degraded, s. Default 3.
+    pub estimator_timeout_s: f64,
+}
+
+impl Default for SoarConfig {
+    fn default() -> Self {
+        Self {
+            pattern: SearchPattern::LawnMower,
+            leg_spacing_m: 300.0,
+            region_margin_m: 300.0,
+            trigger_mps: 0.7,
+            trigger_s: 2.0,
+            trigger_tau_s: 1.0,
+            restart_estimator: true,
+            identify_grid_m: 100.0,
+            identify_grid_max_m: 300.0,
+            identify_widen_s: 30.0,
+            identify_timeout_s: 120.0,
+            exit_low_trust_s: 10.0,
+            exit_climb_mps: 0.2,
+            exit_climb_window_s: 60.0,
+            ceiling_m: 1000.0,
+            centre_time_limit_s: 900.0,
+            leave_distance_m: 400.0,
+            avoid_radius_m: 250.0,
+            revisit_after_s: 300.0,
+            estimator_timeout_s: 3.0,
+        }
+    }
 }
 
 impl Default for GuidanceConfig {
@@ -811,6 +944,7 @@ impl Default for GuidanceConfig {
             orbit_radius_m: 0.0,
             trust_enter: 0.8,
             trust_exit: 0.5,
+            soar: SoarConfig::default(),
         }
     }
 }
@@ -950,6 +1084,29 @@ fn validate_draw(c: &mut Checker, d: &DrawConfig) {
             c.fail(format!("{} names {m} twice", p("truth_models")));
         }
     }
+    if d.thermals_max as usize > MAX_THERMALS {
+        c.fail(format!(
+            "{} must be <= {MAX_THERMALS}, got {}",
+            p("thermals_max"),
+            d.thermals_max
+        ));
+    }
+    if d.thermals_min > d.thermals_max || (d.thermals_max > 0 && d.thermals_min == 0) {
+        c.fail(format!(
+            "{} must be in [1, {}] when thermals_max is set, got {}",
+            p("thermals_min"),
+            d.thermals_max,
+            d.thermals_min
+        ));
+    }
+    range(
+        c,
+        "lifetime_min_s",
+        d.lifetime_min_s,
+        "lifetime_max_s",
+        d.lifetime_max_s,
+        1.0e6,
+    );
 }
 
 impl Scenario {
@@ -1176,6 +1333,8 @@ impl Scenario {
             c.within(&p("wstar_mps"), t.wstar_mps, 0.0, 10.0);
             c.within(&p("radius_gain"), t.radius_gain, 0.1, 10.0);
             c.within(&p("strength_gain"), t.strength_gain, 0.0, 10.0);
+            c.within(&p("appear_s"), t.appear_s, -1.0e6, 1.0e6);
+            c.within(&p("lifetime_s"), t.lifetime_s, 0.0, 1.0e6);
         }
         if let Some(d) = &f.draw {
             validate_draw(&mut c, d);
@@ -1270,6 +1429,42 @@ impl Scenario {
                 g.trust_enter, g.trust_exit
             ));
         }
+        let o = &g.soar;
+        let q = |k: &str| format!("guidance.soar.{k}");
+        c.gt(&q("leg_spacing_m"), o.leg_spacing_m, 10.0);
+        c.ge(&q("region_margin_m"), o.region_margin_m, 0.0);
+        if o.region_margin_m.is_finite() && 2.0 * o.region_margin_m >= f.region_size_m {
+            c.fail(format!(
+                "{} must be < half of thermal_field.region_size_m ({}), got {}",
+                q("region_margin_m"),
+                f.region_size_m,
+                o.region_margin_m
+            ));
+        }
+        c.within(&q("trigger_mps"), o.trigger_mps, 0.0, 20.0);
+        c.within(&q("trigger_s"), o.trigger_s, 0.0, 600.0);
+        c.within(&q("trigger_tau_s"), o.trigger_tau_s, 0.0, 600.0);
+        c.gt(&q("identify_grid_m"), o.identify_grid_m, 0.0);
+        if o.identify_grid_max_m < o.identify_grid_m {
+            c.fail(format!(
+                "{} must be >= {} ({}), got {}",
+                q("identify_grid_max_m"),
+                q("identify_grid_m"),
+                o.identify_grid_m,
+                o.identify_grid_max_m
+            ));
+        }
+        c.gt(&q("identify_widen_s"), o.identify_widen_s, 0.0);
+        c.gt(&q("identify_timeout_s"), o.identify_timeout_s, 0.0);
+        c.ge(&q("exit_low_trust_s"), o.exit_low_trust_s, 0.0);
+        c.finite(&q("exit_climb_mps"), o.exit_climb_mps);
+        c.gt(&q("exit_climb_window_s"), o.exit_climb_window_s, 0.0);
+        c.gt(&q("ceiling_m"), o.ceiling_m, 0.0);
+        c.gt(&q("centre_time_limit_s"), o.centre_time_limit_s, 0.0);
+        c.gt(&q("leave_distance_m"), o.leave_distance_m, 0.0);
+        c.ge(&q("avoid_radius_m"), o.avoid_radius_m, 0.0);
+        c.ge(&q("revisit_after_s"), o.revisit_after_s, 0.0);
+        c.gt(&q("estimator_timeout_s"), o.estimator_timeout_s, 0.0);
 
         if c.errors.is_empty() {
             Ok(())

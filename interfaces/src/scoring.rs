@@ -11,7 +11,8 @@ pub fn truth_at(truths: &[PlantTruth], t_ns: u64) -> Option<&PlantTruth> {
 }
 
 /// The true thermal an estimate is scored against: of the truth's valid thermals (the
-/// count clamped to the array), the one nearest to the estimated centre. `None` with
+/// count clamped to the array) that exist now (strength gain > 0; all of them if none
+/// does), the one nearest to the estimated centre. `None` with
 /// no thermal or a non-finite estimated centre.
 pub fn scored_thermal<'a>(e: &ThermalEstimate, t: &'a PlantTruth) -> Option<&'a ThermalTruth> {
     let n = (t.thermal_count as usize).min(t.thermals.len());
@@ -19,11 +20,19 @@ pub fn scored_thermal<'a>(e: &ThermalEstimate, t: &'a PlantTruth) -> Option<&'a 
     if !(ex.is_finite() && ey.is_finite()) {
         return None;
     }
-    t.thermals[..n].iter().min_by(|a, b| {
-        (a.x_m - ex)
-            .hypot(a.y_m - ey)
-            .total_cmp(&(b.x_m - ex).hypot(b.y_m - ey))
-    })
+    let all = &t.thermals[..n];
+    let nearest = |alive: bool| {
+        all.iter()
+            .filter(|th| !alive || th.strength_gain > 0.0)
+            .min_by(|a, b| {
+                (a.x_m - ex)
+                    .hypot(a.y_m - ey)
+                    .total_cmp(&(b.x_m - ex).hypot(b.y_m - ey))
+            })
+    };
+    // Thermals that have not appeared yet or have dissipated (strength gain 0) are
+    // not scored against while any other exists.
+    nearest(true).or_else(|| nearest(false))
 }
 
 /// Horizontal distance between the estimated centre and the centre of `th`, m (not

@@ -59,8 +59,61 @@ pub fn resolve_draw(scenario: &Scenario) -> Scenario {
         return scenario.clone();
     };
     let mut rng = Pcg64Mcg::seed_from_u64(streams::derive_seed(scenario.seed, streams::DRAW));
-    let drawn = draw(d, scenario.thermal_field.thermals.len(), &mut rng);
-    apply(scenario, drawn)
+    let count = (d.thermals_max > 0).then(|| rng.random_range(d.thermals_min..=d.thermals_max));
+    let n = count.map_or(scenario.thermal_field.thermals.len(), |c| c as usize);
+    let mut drawn = draw(d, n, &mut rng);
+    drawn.thermal_count = count;
+    let places = count.map(|c| places(scenario, d, c as usize, &mut rng));
+    let start = d.random_start.then(|| {
+        let half = scenario.thermal_field.region_size_m / 2.0 - REGION_MARGIN_M;
+        [
+            uniform(&mut rng, -half, half),
+            uniform(&mut rng, -half, half),
+            360.0 * rng.random::<f64>(),
+        ]
+    });
+    let mut s = apply(scenario, drawn, places);
+    if let Some([n, e, heading]) = start {
+        s.aircraft.start_north_m = n;
+        s.aircraft.start_east_m = e;
+        s.aircraft.start_heading_deg = heading;
+    }
+    s
+}
+
+/// A drawn thermal's place and life: mid-life position north/east (m), appearance
+/// time and lifetime (s).
+#[derive(Debug, Clone, Copy)]
+struct Place {
+    mid_ne_m: [f64; 2],
+    appear_s: f64,
+    lifetime_s: f64,
+}
+
+/// The places of `count` drawn thermals (drawn after every other value, so those stay
+/// as they were).
+fn places(scenario: &Scenario, d: &DrawConfig, count: usize, rng: &mut Pcg64Mcg) -> Vec<Place> {
+    let half = scenario.thermal_field.region_size_m / 2.0 - REGION_MARGIN_M;
+    let run = scenario.duration_s;
+    (0..count)
+        .map(|i| {
+            let mid_ne_m = [uniform(rng, -half, half), uniform(rng, -half, half)];
+            let lifetime_s = uniform(rng, d.lifetime_min_s, d.lifetime_max_s);
+            let (appear_s, lifetime_s) = if lifetime_s > 0.0 {
+                // The first thermal lives at mid-run's first half, so there is lift
+                // early in every run.
+                let last_mid = if i == 0 { run / 2.0 } else { run };
+                (uniform(rng, 0.0, last_mid) - lifetime_s / 2.0, lifetime_s)
+            } else {
+                (0.0, 0.0)
+            };
+            Place {
+                mid_ne_m,
+                appear_s,
+                lifetime_s,
+            }
+        })
+        .collect()
 }
 
 /// The values of one draw, in a fixed order (adding a draw at the end keeps the
@@ -105,12 +158,22 @@ fn draw(d: &DrawConfig, thermals: usize, rng: &mut Pcg64Mcg) -> Drawn {
         gain_sigma,
         gain_tau_s,
         truth_model,
+        thermal_count: None,
     }
 }
 
-/// `scenario` with `drawn` in effect.
-fn apply(scenario: &Scenario, drawn: Drawn) -> Scenario {
+/// `scenario` with `drawn` (and the drawn thermals' places, if any) in effect.
+fn apply(scenario: &Scenario, drawn: Drawn, places: Option<Vec<Place>>) -> Scenario {
     let mut s = scenario.clone();
+    if let Some(places) = &places {
+        let template = s
+            .thermal_field
+            .thermals
+            .first()
+            .cloned()
+            .unwrap_or_default();
+        s.thermal_field.thermals = vec![template; places.len()];
+    }
     let dir = drawn.drift_dir_deg.to_radians();
     let (u, v) = (drawn.drift_mps * dir.cos(), drawn.drift_mps * dir.sin());
     // Half the run's drift: the track is centred on the positions the file gives.
@@ -123,10 +186,28 @@ fn apply(scenario: &Scenario, drawn: Drawn) -> Scenario {
     f.gain_sigma = drawn.gain_sigma;
     f.gain_tau_s = drawn.gain_tau_s;
     let mut extent: f64 = 0.0;
+    let half = f.region_size_m / 2.0;
     for (i, t) in f.thermals.iter_mut().enumerate() {
-        extent = extent.max(t.x_m.abs().max(t.y_m.abs()) + bx.abs().max(by.abs()));
-        t.x_m -= bx;
-        t.y_m -= by;
+        if let Some(p) = places.as_ref().map(|p| p[i]) {
+            // Where it is when it appears (or at the start, if it is already there):
+            // its mid-life place less the drift until mid-life, kept in the region.
+            let from = p.appear_s.max(0.0);
+            let to_mid = if p.lifetime_s > 0.0 {
+                p.appear_s + p.lifetime_s / 2.0 - from
+            } else {
+                s.duration_s / 2.0
+            };
+            t.x_m = (p.mid_ne_m[0] - u * to_mid).clamp(-half, half);
+            t.y_m = (p.mid_ne_m[1] - v * to_mid).clamp(-half, half);
+            // It may have appeared before the run (appear_s < 0): it then is at its
+            // phase of life from the start.
+            t.appear_s = p.appear_s;
+            t.lifetime_s = p.lifetime_s;
+        } else {
+            extent = extent.max(t.x_m.abs().max(t.y_m.abs()) + bx.abs().max(by.abs()));
+            t.x_m -= bx;
+            t.y_m -= by;
+        }
         t.u_mps = u;
         t.v_mps = v;
         t.zi_m = drawn.zi_m;
@@ -134,10 +215,18 @@ fn apply(scenario: &Scenario, drawn: Drawn) -> Scenario {
         t.radius_gain = drawn.radius_gains[i];
         t.strength_gain = drawn.strength_gains[i];
     }
+    let random_start = scenario
+        .thermal_field
+        .draw
+        .as_ref()
+        .is_some_and(|d| d.random_start);
     let a = &mut s.aircraft;
-    extent = extent.max(a.start_north_m.abs().max(a.start_east_m.abs()) + bx.abs().max(by.abs()));
-    a.start_north_m -= bx;
-    a.start_east_m -= by;
+    if !random_start {
+        extent =
+            extent.max(a.start_north_m.abs().max(a.start_east_m.abs()) + bx.abs().max(by.abs()));
+        a.start_north_m -= bx;
+        a.start_east_m -= by;
+    }
     a.start_altitude_m = drawn.height_m;
     a.hold_altitude_m = drawn.height_m;
     f.region_size_m = f.region_size_m.max(2.0 * (extent + REGION_MARGIN_M));

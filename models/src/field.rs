@@ -64,6 +64,47 @@ pub struct ThermalState {
     pub radius_gain: f64,
     /// Strength gain (1 = average thermal).
     pub strength_gain: f64,
+    /// When the thermal appears, s of sim time (it does not move before). 0 with
+    /// [`ThermalState::new`].
+    #[serde(default)]
+    pub appear_s: f64,
+    /// Its lifetime from `appear_s`, s; 0 = for ever.
+    #[serde(default)]
+    pub lifetime_s: f64,
+    /// Its life cycle's factor on the strength now, 0..1 ([`life_factor`]; 1 for a
+    /// thermal without a lifetime, from its start).
+    #[serde(default = "one")]
+    pub life: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Longest rise (and decay) of a thermal's life cycle, s.
+pub const LIFE_RAMP_MAX_S: f64 = 120.0;
+
+/// A thermal's strength factor at `age_s` after it appeared, of a lifetime
+/// `lifetime_s` (0 = for ever): 0 before it appears and after it dies, rising as
+/// `sin²` over the first quarter of its life (at most [`LIFE_RAMP_MAX_S`]) and decaying
+/// the same way over the last, 1 between.
+pub fn life_factor(age_s: f64, lifetime_s: f64) -> f64 {
+    if age_s < 0.0 {
+        return 0.0;
+    }
+    if lifetime_s <= 0.0 {
+        return 1.0;
+    }
+    if age_s >= lifetime_s {
+        return 0.0;
+    }
+    let ramp = (lifetime_s / 4.0).min(LIFE_RAMP_MAX_S);
+    let edge = age_s.min(lifetime_s - age_s);
+    if edge >= ramp {
+        1.0
+    } else {
+        (0.5 * PI * edge / ramp).sin().powi(2)
+    }
 }
 
 impl ThermalState {
@@ -78,6 +119,9 @@ impl ThermalState {
             wstar_mps,
             radius_gain: 1.0,
             strength_gain: 1.0,
+            appear_s: 0.0,
+            lifetime_s: 0.0,
+            life: 1.0,
         }
     }
 
@@ -85,8 +129,13 @@ impl ThermalState {
     pub fn gains(&self) -> ThermalGains {
         ThermalGains {
             radius_gain: self.radius_gain,
-            strength_gain: self.strength_gain,
+            strength_gain: self.strength_gain * self.life,
         }
+    }
+
+    /// Whether the thermal exists now (appeared and not yet dissipated).
+    pub fn alive(&self) -> bool {
+        self.life > 0.0
     }
 
     /// Drift speed (m/s).
@@ -104,7 +153,7 @@ impl ThermalState {
             v_mps: self.v_mps,
             zi_m: self.zi_m,
             wstar_mps: self.wstar_mps,
-            strength_gain: self.strength_gain,
+            strength_gain: self.strength_gain * self.life,
             radius_gain: self.radius_gain,
             r2_m,
             wc_mps,
@@ -125,6 +174,9 @@ impl From<&ThermalConfig> for ThermalState {
             wstar_mps: t.wstar_mps,
             radius_gain: t.radius_gain,
             strength_gain: t.strength_gain,
+            appear_s: t.appear_s,
+            lifetime_s: t.lifetime_s,
+            life: life_factor(-t.appear_s, t.lifetime_s),
         }
     }
 }
@@ -214,6 +266,9 @@ pub struct ThermalField {
     /// Regional sink (`n_thermals` = thermals in the region, usually
     /// `thermals.len()`), or none.
     pub sink: Option<RegionSink>,
+    /// Sim time the field has been stepped to, s.
+    #[serde(default)]
+    pub time_s: f64,
 }
 
 /// Reflect `x` above `lo` (keeps a random walk above a floor without piling up on it).
@@ -229,6 +284,7 @@ impl ThermalField {
             noise: FieldNoise::default(),
             model,
             sink,
+            time_s: 0.0,
         }
     }
 
@@ -258,8 +314,10 @@ impl ThermalField {
             let n_gain: f64 = StandardNormal.sample(rng);
             let n_rgain: f64 = StandardNormal.sample(rng);
 
-            t.x_m += t.u_mps * dt_s;
-            t.y_m += t.v_mps * dt_s;
+            if self.time_s >= t.appear_s {
+                t.x_m += t.u_mps * dt_s;
+                t.y_m += t.v_mps * dt_s;
+            }
             let dv = n.drift_sigma_mps_per_sqrt_s * sqrt_dt * n_drift;
             t.u_mps += dv * theta.cos();
             t.v_mps += dv * theta.sin();
@@ -282,6 +340,10 @@ impl ThermalField {
                 (1.0 + a * (t.strength_gain - 1.0) + n.gain_sigma * b * n_gain).max(0.0);
             t.radius_gain =
                 (1.0 + a * (t.radius_gain - 1.0) + n.radius_gain_sigma * b * n_rgain).max(0.0);
+        }
+        self.time_s += dt_s;
+        for t in &mut self.thermals {
+            t.life = life_factor(self.time_s - t.appear_s, t.lifetime_s);
         }
     }
 
@@ -410,6 +472,42 @@ mod tests {
     use rand_pcg::Pcg64;
 
     #[test]
+    fn a_thermal_appears_rises_lives_decays_and_dissipates() {
+        assert_eq!(life_factor(-1.0, 600.0), 0.0);
+        assert_eq!(life_factor(5.0, 0.0), 1.0);
+        // 600 s: rises over 120 s (a quarter would be 150), sin² halfway at 60 s.
+        assert!((life_factor(60.0, 600.0) - 0.5).abs() < 1e-12);
+        assert_eq!(life_factor(300.0, 600.0), 1.0);
+        assert!((life_factor(540.0, 600.0) - 0.5).abs() < 1e-12);
+        assert_eq!(life_factor(600.0, 600.0), 0.0);
+        // 200 s: the ramp is a quarter, 50 s.
+        assert!((life_factor(25.0, 200.0) - 0.5).abs() < 1e-12);
+        let c = ThermalConfig {
+            appear_s: 100.0,
+            lifetime_s: 400.0,
+            ..ThermalConfig::default()
+        };
+        let mut field = ThermalField::new(
+            vec![ThermalState::from(&c)],
+            UpdraftModel::AllenReference,
+            None,
+        );
+        field.noise = FieldNoise::NONE;
+        let mut rng = Pcg64::seed_from_u64(1);
+        let w = |f: &ThermalField| f.w_mps(f.thermals[0].x_m, f.thermals[0].y_m, 300.0);
+        assert_eq!(w(&field), 0.0);
+        let mut series = vec![];
+        for _ in 0..600 {
+            field.step(1.0, &mut rng);
+            series.push((field.thermals[0].x_m, w(&field)));
+        }
+        // Still and without lift before it appears; moving and lifting while alive.
+        assert_eq!(series[98], (0.0, 0.0));
+        assert!(series[300].1 > 2.0 && series[300].0 > 100.0);
+        assert_eq!(series[550].1, 0.0);
+    }
+
+    #[test]
     fn config_state_and_truth_carry_the_same_thermal() {
         let c = ThermalConfig {
             x_m: 1.0,
@@ -420,6 +518,7 @@ mod tests {
             wstar_mps: 6.0,
             radius_gain: 7.0,
             strength_gain: 8.0,
+            ..ThermalConfig::default()
         };
         let s = ThermalState::from(&c);
         let t = s.truth(9.0, 10.0);

@@ -6,6 +6,8 @@
 //! - [`field`]: the true thermal field the simulator flies through: thermals that
 //!   drift, whose `zi` and `w*` wander and whose strength is perturbed by a
 //!   Gauss–Markov gain, summed under one environmental sink.
+//! - [`lift`]: the lift trigger of ArduPilot's soaring mode (filtered netto above a
+//!   threshold for a time).
 //! - [`draw`]: the climatology draw of a run's thermals (`[thermal_field.draw]`).
 //! - [`airframe`]: a small electric motor glider's parabolic drag polar (lift, drag,
 //!   stall, sink rate).
@@ -24,12 +26,14 @@ pub mod airframe;
 pub mod draw;
 pub mod energy;
 pub mod field;
+pub mod lift;
 pub mod turbulence;
 pub mod updraft;
 
 pub use airframe::{Airframe, G_MPS2};
 pub use energy::EnergyRateParts;
-pub use field::{FieldNoise, FieldSample, ThermalField, ThermalState};
+pub use field::{FieldNoise, FieldSample, ThermalField, ThermalState, life_factor};
+pub use lift::{LiftTrigger, TriggerEvent};
 pub use turbulence::{DrydenGusts, GustScales};
 pub use updraft::{
     RegionSink, ThermalGains, UpdraftError, UpdraftModel, UpdraftSample, allen_printed,

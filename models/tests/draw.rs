@@ -48,6 +48,7 @@ prop_compose! {
             gain_tau_min_s,
             gain_tau_max_s,
             truth_models: models,
+            ..DrawConfig::default()
         });
         s
     }

@@ -24,7 +24,8 @@
 //! 5. **soaring-guidance** ([`Guidance`]) gets the `NavState` published at tick
 //!    `k` (if any; it keeps the last one otherwise), the `ThermalEstimate` published at
 //!    tick `k` (if any) and — only when `guidance.target = truth` — `PlantTruth[k]`
-//!    (for the true thermal centre, the paper's set-up); it publishes the
+//!    (for the true thermal centre, the paper's set-up), and the `EnergyRate` of tick
+//!    `k` if one was published (the soaring state machine's lift trigger); it publishes the
 //!    `GuidanceCommand` of tick `k`, which acts on the plant at tick `k + d`.
 //!
 //! Every message's header carries `tick = k`; `sim_time_ns` is the tick's time, except
@@ -262,6 +263,7 @@ impl Pipeline {
                 nav: sensed.nav.as_ref(),
                 truth: Some(&truth),
                 estimate: estimate.as_ref(),
+                energy: energy.as_ref(),
             },
         );
         self.pending.push_back(command);

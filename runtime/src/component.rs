@@ -72,7 +72,12 @@ impl ComponentId {
             Self::SensorBridge => &[Self::SimPlant],
             Self::EnergyEstimator => &[Self::SensorBridge],
             Self::ThermalEstimator => &[Self::SensorBridge, Self::EnergyEstimator],
-            Self::SoaringGuidance => &[Self::SimPlant, Self::SensorBridge, Self::ThermalEstimator],
+            Self::SoaringGuidance => &[
+                Self::SimPlant,
+                Self::SensorBridge,
+                Self::EnergyEstimator,
+                Self::ThermalEstimator,
+            ],
             Self::FlightRecorder => &[
                 Self::SimPlant,
                 Self::SensorBridge,

@@ -120,6 +120,10 @@ pub trait Stage {
     fn own_health(&mut self, _h: &Health) -> Result<(), RuntimeError> {
         Ok(())
     }
+    /// Whether the core runs degraded now (its Health says so: state 2).
+    fn degraded(&self) -> bool {
+        false
+    }
 }
 
 /// Opens the bus as the node of `me`, removing (and saying so) the dead nodes of an
@@ -250,12 +254,12 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
                     shell.counters.missing_inputs =
                         shell.gate.skipped_ticks() + stage.missing_inputs();
                     if shell.health.due(next) {
-                        let h = shell.publish_health(
-                            next,
-                            t.sim_time_ns,
-                            state::RUNNING,
-                            &mut published,
-                        )?;
+                        let st = if stage.degraded() {
+                            state::DEGRADED
+                        } else {
+                            state::RUNNING
+                        };
+                        let h = shell.publish_health(next, t.sim_time_ns, st, &mut published)?;
                         stage.own_health(&h)?;
                     }
                     ack_out.send(next, t.sim_time_ns, published, 0)?;

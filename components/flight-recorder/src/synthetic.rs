@@ -244,6 +244,7 @@ pub fn synthetic_run(duration_s: f64, seed: u64) -> SyntheticRun {
                 airspeed_cmd_mps: airspeed,
                 target_ne_m: [cx, cy],
                 orbit_radius_m: orbit_r,
+                ..Default::default()
             });
             if tick % plant_hz == 0 {
                 let particles: Vec<Particle> = (0..120)

@@ -20,17 +20,24 @@
 //!   `orbit_radius_m` fixes it.
 //! - `auto`: random passes until the estimate's trust reaches `trust_enter`, centring
 //!   while it stays at or above `trust_exit`, back to passes when it drops.
+//! - `soar`: the soaring state machine ([`soar`]): search, detect, identify, centre,
+//!   leave, each state and the reason of its last transition in the command. It also
+//!   reads the tick's `EnergyRate` (the lift trigger's netto). With `target = truth`
+//!   it is the *oracle*: the estimate replaced, every tick, by the true thermal
+//!   nearest to the aircraft (trust 1), the reference of what the loop could climb.
 //!
 //! Lateral law: the demanded course `ψd` (to the waypoint, or the orbit's tangent with
 //! a radial correction) gives a turn-rate demand `K (ψd − ψ)`, K = [`HEADING_GAIN_PER_S`],
 //! turned into a coordinated bank `atan(Va ψ̇ / g)` (plus the orbit's feed-forward),
 //! limited to `aircraft.max_bank_deg`.
 
+pub mod soar;
+
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use updraft_interfaces::{
-    GuidanceCommand, GuidanceMode, GuidanceTarget, Header, NavState, PlantTruth, Scenario,
-    ThermalEstimate, UpdraftModel as ScenarioModel, guidance_code,
+    EnergyRate, GuidanceCommand, GuidanceMode, GuidanceTarget, Header, NavState, PlantTruth,
+    Scenario, ThermalEstimate, UpdraftModel as ScenarioModel, guidance_code,
 };
 use updraft_models::{G_MPS2, ThermalGains, UpdraftModel};
 
@@ -74,6 +81,10 @@ pub struct Guidance {
     centring: bool,
     last_nav: Option<NavState>,
     last_truth_centre: Option<[f64; 2]>,
+    /// The soaring state machine (`mode = soar`).
+    soar: Option<soar::SoarMachine>,
+    /// The oracle's estimate of the tick (`mode = soar`, `target = truth`).
+    oracle: Option<ThermalEstimate>,
     seq: u64,
     rejected_inputs: u64,
 }
@@ -156,8 +167,43 @@ impl Guidance {
             centring: g.mode == GuidanceMode::Centring,
             last_nav: None,
             last_truth_centre: None,
+            soar: (g.mode == GuidanceMode::Soar).then(|| {
+                soar::SoarMachine::new(
+                    &g.soar,
+                    g.trust_enter,
+                    g.trust_exit,
+                    scenario.thermal_field.region_size_m,
+                )
+            }),
+            oracle: None,
             seq: 0,
             rejected_inputs: 0,
+        }
+    }
+
+    /// The soaring state machine (`mode = soar`).
+    pub fn soar(&self) -> Option<&soar::SoarMachine> {
+        self.soar.as_ref()
+    }
+
+    /// Whether guidance runs degraded: the soaring state machine's estimator is silent.
+    pub fn degraded(&self) -> bool {
+        self.soar.as_ref().is_some_and(|m| m.estimator_silent())
+    }
+
+    /// Folds in the tick's `EnergyRate` (the soaring state machine's lift trigger;
+    /// nothing in the other modes). A non-finite netto is counted and ignored.
+    pub fn energy(&mut self, e: &EnergyRate) {
+        let pos = self
+            .last_nav
+            .map(|n| [n.position_ned_m[0], n.position_ned_m[1]])
+            .unwrap_or([0.0; 2]);
+        if let Some(m) = &mut self.soar {
+            if e.netto_mps.is_finite() {
+                m.netto(e.netto_mps, e.header.sim_time_ns, pos);
+            } else {
+                self.rejected_inputs += 1;
+            }
         }
     }
 
@@ -204,12 +250,23 @@ impl Guidance {
                 && e.r2_m.is_finite();
             if ok {
                 self.estimate = Some(*e);
+                if let Some(m) = &mut self.soar
+                    && self.target_kind == GuidanceTarget::Estimate
+                {
+                    m.estimate_arrived(sim_time_ns);
+                }
                 // The radius is chosen for this estimate at this height, when needed.
                 self.orbit_pending_h_m =
                     Some(self.last_nav.map(|n| -n.position_ned_m[2]).unwrap_or(0.0));
             } else {
                 self.rejected_inputs += 1;
             }
+        }
+        if self.soar.is_some() {
+            if let (Some(t), Some(n)) = (truth, self.last_nav) {
+                self.oracle = oracle_estimate(t, [n.position_ned_m[0], n.position_ned_m[1]]);
+            }
+            return self.step_soar(tick, sim_time_ns);
         }
         if let Some(t) = truth
             && t.thermal_count > 0
@@ -238,6 +295,7 @@ impl Guidance {
             airspeed_cmd_mps: self.cruise_airspeed_mps,
             target_ne_m: [0.0; 2],
             orbit_radius_m: 0.0,
+            ..Default::default()
         };
         let Some(nav) = self.last_nav else {
             return cmd; // nothing known yet: wings level at cruise speed
@@ -245,26 +303,9 @@ impl Guidance {
         let pos = [nav.position_ned_m[0], nav.position_ned_m[1]];
         let vel = [nav.velocity_ned_mps[0], nav.velocity_ned_mps[1]];
         let psi = nav.euler_rad[2];
-        let va = self.cruise_airspeed_mps;
         let (course_d, feed_forward_rate) = if self.centring {
             let e = self.estimate.expect("centring only with an estimate");
-            let c = [e.state_mean[0], e.state_mean[1]];
-            if let Some(h) = self.orbit_pending_h_m.take()
-                && let Some(r) = self.orbit_radius_for(h)
-            {
-                self.orbit_radius_m = r;
-            }
-            let r = self.orbit_radius_m;
-            cmd.target_ne_m = c;
-            cmd.orbit_radius_m = r;
-            let dn = pos[0] - c[0];
-            let de = pos[1] - c[1];
-            let d = dn.hypot(de);
-            let bearing = de.atan2(dn); // from centre to aircraft
-            // Clockwise orbit: tangent course = bearing + 90°; fly inwards when outside.
-            let corr = (ORBIT_RADIAL_GAIN * (d - r) / r).atan();
-            let course = bearing + std::f64::consts::FRAC_PI_2 + corr;
-            (course, va / r)
+            self.orbit(&mut cmd, pos, &e)
         } else {
             let centre = self.grid_centre(pos);
             if self.offset_ne_m.is_none() {
@@ -282,6 +323,15 @@ impl Guidance {
             cmd.target_ne_m = wp;
             ((wp[1] - pos[1]).atan2(wp[0] - pos[0]), 0.0)
         };
+        cmd.bank_cmd_rad = self.bank_for(vel, psi, course_d, feed_forward_rate);
+        cmd
+    }
+
+    /// The lateral law: the bank for the demanded course `course_d` (rad) and
+    /// feed-forward turn rate (rad/s), from the ground velocity `vel` (or the yaw `psi`
+    /// when slow).
+    fn bank_for(&self, vel: [f64; 2], psi: f64, course_d: f64, feed_forward_rate: f64) -> f64 {
+        let va = self.cruise_airspeed_mps;
         // Heading: the ground course when moving, else the nav yaw.
         let heading = if vel[0].hypot(vel[1]) > 1.0 {
             vel[1].atan2(vel[0])
@@ -291,7 +341,94 @@ impl Guidance {
         let err = wrap_pi(course_d - heading);
         let rate = feed_forward_rate + HEADING_GAIN_PER_S * err;
         let bank = (va * rate / G_MPS2).atan();
-        cmd.bank_cmd_rad = bank.clamp(-self.max_bank_rad, self.max_bank_rad);
+        bank.clamp(-self.max_bank_rad, self.max_bank_rad)
+    }
+
+    /// The orbit of estimate `e` from `pos`: the demanded course and the feed-forward
+    /// turn rate; fills the command's target and radius.
+    fn orbit(
+        &mut self,
+        cmd: &mut GuidanceCommand,
+        pos: [f64; 2],
+        e: &ThermalEstimate,
+    ) -> (f64, f64) {
+        let va = self.cruise_airspeed_mps;
+        let c = [e.state_mean[0], e.state_mean[1]];
+        if let Some(h) = self.orbit_pending_h_m.take()
+            && let Some(r) = self.orbit_radius_for(h)
+        {
+            self.orbit_radius_m = r;
+        }
+        let r = self.orbit_radius_m;
+        cmd.target_ne_m = c;
+        cmd.orbit_radius_m = r;
+        let dn = pos[0] - c[0];
+        let de = pos[1] - c[1];
+        let d = dn.hypot(de);
+        let bearing = de.atan2(dn); // from centre to aircraft
+        // Clockwise orbit: tangent course = bearing + 90°; fly inwards when outside.
+        let corr = (ORBIT_RADIAL_GAIN * (d - r) / r).atan();
+        let course = bearing + std::f64::consts::FRAC_PI_2 + corr;
+        (course, va / r)
+    }
+
+    /// One tick of the soaring state machine (`mode = soar`).
+    fn step_soar(&mut self, tick: u64, sim_time_ns: u64) -> GuidanceCommand {
+        let header = Header {
+            sim_time_ns,
+            tick,
+            seq: self.seq,
+        };
+        self.seq += 1;
+        let mut cmd = GuidanceCommand {
+            header,
+            mode: guidance_code::SOAR,
+            airspeed_cmd_mps: self.cruise_airspeed_mps,
+            ..Default::default()
+        };
+        let oracle = self.target_kind == GuidanceTarget::Truth;
+        if oracle {
+            if let Some(o) = self.oracle {
+                if self.estimate.map(|e| [e.state_mean[0], e.state_mean[1]])
+                    != Some([o.state_mean[0], o.state_mean[1]])
+                {
+                    self.orbit_pending_h_m =
+                        Some(self.last_nav.map(|n| -n.position_ned_m[2]).unwrap_or(0.0));
+                }
+                self.estimate = Some(o);
+            }
+            if let Some(m) = &mut self.soar {
+                m.estimate_arrived(sim_time_ns);
+            }
+        }
+        let Some(nav) = self.last_nav else {
+            let m = self.soar.as_ref().expect("soar mode");
+            cmd.state = m.state();
+            return cmd;
+        };
+        let pos = [nav.position_ned_m[0], nav.position_ned_m[1]];
+        let vel = [nav.velocity_ned_mps[0], nav.velocity_ned_mps[1]];
+        let h = -nav.position_ned_m[2];
+        let estimate = self.estimate;
+        let dt = self.dt_s;
+        let m = self.soar.as_mut().expect("soar mode");
+        let steer = m.tick(sim_time_ns, pos, h, estimate.as_ref(), dt, &mut self.rng);
+        cmd.state = m.state();
+        cmd.reason = m.reason();
+        cmd.state_since_ns = m.since_ns();
+        cmd.remembered_thermals = m.remembered().len() as u32;
+        cmd.estimator_silent = m.estimator_silent();
+        let (course, ff) = match steer {
+            soar::Steer::To(wp) => {
+                cmd.target_ne_m = wp;
+                ((wp[1] - pos[1]).atan2(wp[0] - pos[0]), 0.0)
+            }
+            soar::Steer::Orbit => {
+                let e = estimate.expect("the machine orbits only with an estimate");
+                self.orbit(&mut cmd, pos, &e)
+            }
+        };
+        cmd.bank_cmd_rad = self.bank_for(vel, nav.euler_rad[2], course, ff);
         cmd
     }
 
@@ -314,7 +451,7 @@ impl Guidance {
     fn update_mode(&mut self) {
         let trust = self.estimate.map(|e| e.trust);
         self.centring = match (self.mode, trust) {
-            (GuidanceMode::RandomPasses, _) | (_, None) => false,
+            (GuidanceMode::RandomPasses | GuidanceMode::Soar, _) | (_, None) => false,
             (GuidanceMode::Centring, Some(_)) => true,
             (GuidanceMode::Auto, Some(t)) => {
                 if self.centring {
@@ -371,6 +508,30 @@ impl Guidance {
     }
 }
 
+/// The oracle's estimate: the true thermal nearest to the aircraft at `pos` of those
+/// that exist now (strength gain > 0), as an estimate of trust 1; `None` without one.
+pub fn oracle_estimate(t: &PlantTruth, pos: [f64; 2]) -> Option<ThermalEstimate> {
+    let n = (t.thermal_count as usize).min(t.thermals.len());
+    let th = t.thermals[..n]
+        .iter()
+        .filter(|th| th.strength_gain > 0.0 && th.x_m.is_finite() && th.y_m.is_finite())
+        .min_by(|a, b| {
+            (a.x_m - pos[0])
+                .hypot(a.y_m - pos[1])
+                .total_cmp(&(b.x_m - pos[0]).hypot(b.y_m - pos[1]))
+        })?;
+    Some(ThermalEstimate {
+        header: t.header,
+        state_mean: [th.x_m, th.y_m, th.u_mps, th.v_mps, th.zi_m, th.wstar_mps],
+        r2_m: th.r2_m,
+        wc_mps: th.wc_mps,
+        strength_mps: th.wc_mps,
+        trust: 1.0,
+        locked: true,
+        ..Default::default()
+    })
+}
+
 /// What guidance takes at one tick.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct GuidanceInput<'a> {
@@ -380,6 +541,9 @@ pub struct GuidanceInput<'a> {
     pub truth: Option<&'a PlantTruth>,
     /// A new estimate, if the estimator produced one this tick.
     pub estimate: Option<&'a ThermalEstimate>,
+    /// The tick's `EnergyRate`, if one was published (read by the soaring state
+    /// machine's lift trigger only).
+    pub energy: Option<&'a EnergyRate>,
 }
 
 impl updraft_interfaces::Component for Guidance {
@@ -403,6 +567,14 @@ impl updraft_interfaces::Component for Guidance {
         let truth = input
             .truth
             .filter(|_| self.target_kind == GuidanceTarget::Truth);
+        if let Some(n) = input.nav
+            && finite_nav(n)
+        {
+            self.last_nav = Some(*n);
+        }
+        if let Some(e) = input.energy {
+            self.energy(e);
+        }
         Guidance::step(
             self,
             tick.index,
