@@ -18,7 +18,7 @@ use updraft_flight_recorder::{FlightLog, LogError};
 use updraft_interfaces::{
     EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate, stats, topics,
 };
-use updraft_pipeline::summary::summarize;
+use updraft_pipeline::summary::{soaring_summary, summarize};
 
 use crate::{CliResult, Error, out};
 
@@ -339,6 +339,8 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
     let energy = log.read_sorted::<EnergyRate>();
     let nav = log.read_sorted::<NavState>();
     let mut summary = summarize(&scenario, &truths, &estimates, &energy, &nav);
+    let commands = log.read_sorted::<updraft_interfaces::GuidanceCommand>();
+    summary.soaring = soaring_summary(&scenario, &truths, &estimates, &commands);
     if truths.is_empty() {
         notes.push(
             "truth absent (real flight): localization and strength errors, lock time and \

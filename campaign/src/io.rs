@@ -90,6 +90,83 @@ pub struct RunRow {
     /// Median wall time per update on this machine, µs (none for a baseline).
     #[serde(serialize_with = "text::opt_f64")]
     pub update_us_median: Option<f64>,
+    // The soaring loop's figures (`guidance.mode = "soar"`; the `soar.*` columns,
+    // [`SOAR_COLUMNS`], absent from runs.csv when no run has them).
+    /// At least one thermal found and climbed (`0`/`1`).
+    #[serde(rename = "soar.climbed", default)]
+    pub soar_climbed: Option<u8>,
+    /// Lift triggers that started an identify.
+    #[serde(rename = "soar.encounters", default)]
+    pub soar_encounters: Option<u64>,
+    /// Encounters that reached a locked estimate.
+    #[serde(rename = "soar.encounters_locked", default)]
+    pub soar_encounters_locked: Option<u64>,
+    /// Encounters climbed.
+    #[serde(rename = "soar.thermals_climbed", default)]
+    pub soar_thermals_climbed: Option<u64>,
+    /// Time to the first climb, s.
+    #[serde(
+        rename = "soar.time_to_first_climb_s",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_time_to_first_climb_s: Option<f64>,
+    /// Thermals climbed per hour.
+    #[serde(
+        rename = "soar.thermals_per_hour",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_thermals_per_hour: Option<f64>,
+    /// Mean localization error while centring, m.
+    #[serde(
+        rename = "soar.centring_err_mean_m",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_centring_err_mean_m: Option<f64>,
+    /// Its 95th percentile, m.
+    #[serde(
+        rename = "soar.centring_err_p95_m",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_centring_err_p95_m: Option<f64>,
+    /// Time centring, s.
+    #[serde(
+        rename = "soar.centring_time_s",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_centring_time_s: Option<f64>,
+    /// Height gained while centring, m.
+    #[serde(
+        rename = "soar.centring_gain_m",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_centring_gain_m: Option<f64>,
+    /// Height change over the flight, m.
+    #[serde(
+        rename = "soar.altitude_gain_m",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_altitude_gain_m: Option<f64>,
+    /// Motor energy spent, J.
+    #[serde(
+        rename = "soar.motor_energy_j",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_motor_energy_j: Option<f64>,
+    /// Fraction of centring estimates farther off than r2.
+    #[serde(
+        rename = "soar.wrong_lock_rate",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub soar_wrong_lock_rate: Option<f64>,
     /// Drawn zi, m (`thermal_field.drawn`; empty without a draw).
     #[serde(rename = "thermal.zi_m", default, serialize_with = "text::opt_f64")]
     pub drawn_zi_m: Option<f64>,
@@ -150,6 +227,47 @@ pub struct RunRow {
     pub drawn_truth_model: Option<UpdraftModel>,
 }
 
+impl RunRow {
+    /// The row with the soaring columns of the run's summary (left empty without its
+    /// soaring figures).
+    pub fn with_soar(mut self, s: &updraft_pipeline::RunSummary) -> Self {
+        let Some(x) = &s.soaring else {
+            return self;
+        };
+        self.soar_climbed = Some(u8::from(x.climbed));
+        self.soar_encounters = Some(x.encounters);
+        self.soar_encounters_locked = Some(x.encounters_locked);
+        self.soar_thermals_climbed = Some(x.thermals_climbed);
+        self.soar_time_to_first_climb_s = x.time_to_first_climb_s;
+        self.soar_thermals_per_hour = x.thermals_per_hour;
+        self.soar_centring_err_mean_m = x.centring_err_m.mean;
+        self.soar_centring_err_p95_m = x.centring_err_m.p95;
+        self.soar_centring_time_s = Some(x.centring_time_s);
+        self.soar_centring_gain_m = Some(x.centring_gain_m);
+        self.soar_altitude_gain_m = s.climb.altitude_gain_m;
+        self.soar_motor_energy_j = x.motor_energy_j;
+        self.soar_wrong_lock_rate = x.wrong_lock_rate;
+        self
+    }
+}
+
+/// The soaring columns' names (`soar.*`), in order.
+pub const SOAR_COLUMNS: [&str; 13] = [
+    "soar.climbed",
+    "soar.encounters",
+    "soar.encounters_locked",
+    "soar.thermals_climbed",
+    "soar.time_to_first_climb_s",
+    "soar.thermals_per_hour",
+    "soar.centring_err_mean_m",
+    "soar.centring_err_p95_m",
+    "soar.centring_time_s",
+    "soar.centring_gain_m",
+    "soar.altitude_gain_m",
+    "soar.motor_energy_j",
+    "soar.wrong_lock_rate",
+];
+
 /// The columns of the drawn values, in order: the last ones of runs.csv, and the keys
 /// `--by` takes.
 pub const DRAWN_COLUMNS: [&str; 10] = [
@@ -199,6 +317,11 @@ impl RunRow {
     /// Whether the run drew its thermals (its drawn columns are filled).
     pub fn has_drawn(&self) -> bool {
         self.drawn_zi_m.is_some()
+    }
+
+    /// Whether the run flew the soaring state machine (its `soar.*` columns are filled).
+    pub fn has_soar(&self) -> bool {
+        self.soar_encounters.is_some()
     }
 
     /// The value of drawn column `column` (one of [`DRAWN_COLUMNS`]); `None` if the
@@ -342,19 +465,35 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
         w.serialize(r).expect("a RunRow serializes to one record");
     }
     let full = String::from_utf8(w.into_inner().expect("writing to memory")).expect("UTF-8 fields");
-    if rows.iter().any(RunRow::has_drawn) {
+    let drawn = rows.iter().any(RunRow::has_drawn);
+    let soar = rows.iter().any(RunRow::has_soar);
+    if drawn && soar {
         return full;
     }
-    // No draw: the file keeps the columns of a campaign without one.
+    // Without a draw (without the soaring loop) the file keeps the columns of a
+    // campaign without one.
+    let header = runs_csv_full_header();
+    let keep: Vec<bool> = header
+        .iter()
+        .map(|h| {
+            (drawn || !DRAWN_COLUMNS.contains(&h.as_str()))
+                && (soar || !SOAR_COLUMNS.contains(&h.as_str()))
+        })
+        .collect();
     let mut r = csv::ReaderBuilder::new()
         .has_headers(false)
         .from_reader(full.as_bytes());
     let mut w = csv::Writer::from_writer(Vec::new());
     for record in r.records() {
         let record = record.expect("our own CSV reads back");
-        let keep = record.len() - DRAWN_COLUMNS.len();
-        w.write_record(record.iter().take(keep))
-            .expect("writing to memory");
+        w.write_record(
+            record
+                .iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(c, _)| c),
+        )
+        .expect("writing to memory");
     }
     String::from_utf8(w.into_inner().expect("writing to memory")).expect("UTF-8 fields")
 }
@@ -362,9 +501,10 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
 /// The column names of runs.csv without a draw, in order: the field names of
 /// [`RunRow`] before the drawn ones ([`DRAWN_COLUMNS`] follow when there is a draw).
 pub fn runs_csv_header() -> Vec<String> {
-    let mut all = runs_csv_full_header();
-    all.truncate(all.len() - DRAWN_COLUMNS.len());
-    all
+    runs_csv_full_header()
+        .into_iter()
+        .filter(|h| !DRAWN_COLUMNS.contains(&h.as_str()) && !SOAR_COLUMNS.contains(&h.as_str()))
+        .collect()
 }
 
 /// Every field name of [`RunRow`], the drawn columns included.
@@ -556,6 +696,7 @@ pub(crate) mod tests {
             drawn_gain_sigma: None,
             drawn_gain_tau_s: None,
             drawn_truth_model: None,
+            ..RunRow::default()
         }
     }
 

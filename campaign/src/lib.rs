@@ -87,7 +87,9 @@ impl Campaign {
 
     /// [`table`](Self::table) from cells already aggregated ([`cells`](Self::cells)).
     pub fn table_of(&self, cells: &[CellSummary]) -> String {
-        table::table_md(&self.info, cells) + &table::binned_md(&self.info, &self.rows)
+        table::table_md(&self.info, cells)
+            + &table::soaring_md(&self.info, &self.rows)
+            + &table::binned_md(&self.info, &self.rows)
     }
 }
 

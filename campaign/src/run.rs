@@ -12,7 +12,9 @@ use crate::{Campaign, Error};
 use std::collections::BTreeMap;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use updraft_interfaces::{NavState, Scenario, ThermalEstimate, ThermalEstimator, stats, streams};
+use updraft_interfaces::{
+    GuidanceMode, NavState, Scenario, ThermalEstimate, ThermalEstimator, stats, streams,
+};
 use updraft_models::draw::resolve_draw;
 use updraft_pipeline::{RunRecord, RunSummary};
 
@@ -244,6 +246,9 @@ fn fly(
     sc.seed = streams::derive_seed(campaign_seed, run as u64);
     // Each run draws its own thermal from its seed (nothing changes without a draw).
     let sc = resolve_draw(&sc);
+    if sc.guidance.mode == GuidanceMode::Soar {
+        return fly_closed_loops(&sc, run, vary_value, estimators, sweeps_particles);
+    }
     let record = updraft_pipeline::run(&sc).map_err(|e| Error::Flight {
         run,
         message: e.to_string(),
@@ -278,6 +283,50 @@ fn fly(
         rows.push(
             row_from_summary(&s, spec, run, sc.seed, vary_value, &end_reason, estimates)
                 .with_drawn(s.drawn.as_ref()),
+        );
+    }
+    Ok(rows)
+}
+
+/// The soaring loop: guidance flies on the estimate, so each estimator flies its own
+/// flight (same seed, same thermals, same start): one closed loop per estimator.
+fn fly_closed_loops(
+    sc: &Scenario,
+    run: usize,
+    vary_value: &str,
+    estimators: &[Estimator],
+    sweeps_particles: bool,
+) -> FlightRows {
+    let mut rows = Vec::with_capacity(estimators.len());
+    for &spec in estimators {
+        let spec = if sweeps_particles {
+            spec.with_particles(sc.filter.particles)
+        } else {
+            spec
+        };
+        let mut own = sc.clone();
+        own.filter.kind = spec.kind();
+        if let Some(n) = spec.particles() {
+            own.filter.particles = n;
+        }
+        let record = updraft_pipeline::run(&own).map_err(|e| Error::Flight {
+            run,
+            message: e.to_string(),
+        })?;
+        let end_reason = record.end.map(|e| e.name().to_string()).unwrap_or_default();
+        let s = record.summary(&own);
+        rows.push(
+            row_from_summary(
+                &s,
+                spec,
+                run,
+                sc.seed,
+                vary_value,
+                &end_reason,
+                &record.estimates,
+            )
+            .with_drawn(s.drawn.as_ref())
+            .with_soar(&s),
         );
     }
     Ok(rows)

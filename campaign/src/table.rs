@@ -57,6 +57,123 @@ pub fn binned_md(info: &CampaignInfo, rows: &[crate::io::RunRow]) -> String {
     s
 }
 
+/// The soaring loop's table (runs that flew `guidance.mode = "soar"`; empty
+/// without): per cell, the share of runs that found and climbed a thermal, the
+/// encounters (lift triggers) per run and the share of them that reached a locked
+/// estimate, the median time to the first climb, thermals climbed per hour, the
+/// localization error while centring (mean of the runs' means and of their p95), the
+/// time centring, the height gained while centring and over the flight, the climb rate
+/// while centring (total gain over total time), the motor energy and the wrong-lock
+/// rate while centring (mean over the runs that centred).
+pub fn soaring_md(info: &CampaignInfo, rows: &[crate::io::RunRow]) -> String {
+    let mut s = String::new();
+    let soar: Vec<&crate::io::RunRow> = rows.iter().filter(|r| r.has_soar()).collect();
+    if soar.is_empty() {
+        return s;
+    }
+    let vary = info.vary_key.is_some();
+    let mut keys: Vec<(String, crate::spec::Estimator)> = Vec::new();
+    for r in &soar {
+        let k = (r.vary_value.clone(), r.spec());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Soaring loop\n\nFound and climbed: a centring that gained ≥ {} m. Locked encounter: an estimate of trust ≥ {} within {} m of the true centre during it. Error while centring: over the estimates made while centring (mean of the runs' means / of their p95). Climb rate: height gained while centring over the time centring, all runs pooled. Wrong lock: estimates while centring farther off than the true r2.\n",
+        updraft_pipeline::summary::CLIMB_MIN_M,
+        info.lock_trust,
+        updraft_pipeline::summary::LOCK_RADIUS_M
+    );
+    let _ = writeln!(
+        s,
+        "| {}estimator | particles | runs | found and climbed | encounters per run | locked encounters | time to first climb (s) | thermals per hour | error while centring mean / p95 (m) | time centring (s) | gain centring (m) | altitude gain (m) | climb rate centring (m/s) | motor energy (kJ) | wrong-lock rate |",
+        if vary { "value | " } else { "" }
+    );
+    let _ = writeln!(
+        s,
+        "|{}---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        if vary { "---|" } else { "" }
+    );
+    let mean = |v: Vec<f64>| {
+        let (m, _, _) = updraft_interfaces::stats::mean_std(&v);
+        m
+    };
+    for (value, spec) in keys {
+        let rs: Vec<&&crate::io::RunRow> = soar
+            .iter()
+            .filter(|r| r.vary_value == value && r.spec() == spec)
+            .collect();
+        let n = rs.len();
+        let climbed = rs.iter().filter(|r| r.soar_climbed == Some(1)).count();
+        let enc: u64 = rs.iter().filter_map(|r| r.soar_encounters).sum();
+        let locked: u64 = rs.iter().filter_map(|r| r.soar_encounters_locked).sum();
+        let first: Vec<f64> = rs
+            .iter()
+            .filter_map(|r| r.soar_time_to_first_climb_s)
+            .collect();
+        let t_c: f64 = rs.iter().filter_map(|r| r.soar_centring_time_s).sum();
+        let g_c: f64 = rs.iter().filter_map(|r| r.soar_centring_gain_m).sum();
+        let _ = writeln!(
+            s,
+            "| {}{} | {} | {} | {:.0} % | {:.2} | {} | {} | {} | {} / {} | {} | {} | {} | {} | {} | {} |",
+            if vary {
+                format!("{value} | ")
+            } else {
+                String::new()
+            },
+            spec.kind(),
+            spec.particles()
+                .map_or_else(|| "–".into(), |p| p.to_string()),
+            n,
+            100.0 * climbed as f64 / n.max(1) as f64,
+            enc as f64 / n.max(1) as f64,
+            if enc > 0 {
+                format!("{:.0} %", 100.0 * locked as f64 / enc as f64)
+            } else {
+                "–".into()
+            },
+            fmt_o(updraft_interfaces::stats::median(&first), 0),
+            fmt_o(
+                mean(rs.iter().filter_map(|r| r.soar_thermals_per_hour).collect()),
+                2
+            ),
+            fmt_o(
+                mean(
+                    rs.iter()
+                        .filter_map(|r| r.soar_centring_err_mean_m)
+                        .collect()
+                ),
+                1
+            ),
+            fmt_o(
+                mean(
+                    rs.iter()
+                        .filter_map(|r| r.soar_centring_err_p95_m)
+                        .collect()
+                ),
+                1
+            ),
+            fmt_o(Some(t_c / n.max(1) as f64), 0),
+            fmt_o(Some(g_c / n.max(1) as f64), 0),
+            fmt_o(
+                mean(rs.iter().filter_map(|r| r.soar_altitude_gain_m).collect()),
+                0
+            ),
+            fmt_o((t_c > 0.0).then(|| g_c / t_c), 2),
+            fmt_o(
+                mean(rs.iter().filter_map(|r| r.soar_motor_energy_j).collect()).map(|j| j / 1000.0),
+                1
+            ),
+            mean(rs.iter().filter_map(|r| r.soar_wrong_lock_rate).collect())
+                .map(|w| format!("{:.1} %", 100.0 * w))
+                .unwrap_or_else(|| "–".into()),
+        );
+    }
+    s
+}
+
 /// The header and one line per cell.
 fn cells_table(info: &CampaignInfo, cells: &[CellSummary]) -> String {
     let mut s = String::new();

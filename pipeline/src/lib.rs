@@ -58,7 +58,7 @@ use updraft_sensor_bridge::SensorBridge;
 use updraft_sim_plant::{Plant, PlantError};
 use updraft_soaring_guidance::{Guidance, GuidanceInput};
 
-pub use summary::{RunSummary, summarize};
+pub use summary::{RunSummary, SoaringSummary, soaring_summary, summarize};
 pub use updraft_interfaces::RunEnd;
 
 /// Every message produced in one tick.
@@ -124,6 +124,12 @@ impl RunRecord {
         );
         s.end_reason = self.end.map(|e| e.name().to_string());
         s.messages.recorded = self.message_count();
+        s.soaring = summary::soaring_summary(
+            &resolve_draw(scenario),
+            &self.truths,
+            &self.estimates,
+            &self.commands,
+        );
         s
     }
 

@@ -27,10 +27,14 @@
 //!   the propulsion energy `Σ P Δt` spent in between.
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fmt;
 use updraft_interfaces::scoring::{centre_error_m, scored_thermal, truth_at};
 use updraft_interfaces::stats::{self, finite};
-use updraft_interfaces::{Drawn, EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate};
+use updraft_interfaces::{
+    Drawn, EnergyRate, GuidanceCommand, GuidanceMode, NavState, PlantTruth, Scenario,
+    ThermalEstimate, soar_reason, soar_state,
+};
 use updraft_models::G_MPS2;
 
 /// Error radius of a lock, m.
@@ -125,6 +129,180 @@ pub struct RunSummary {
     /// (`thermal_field.drawn` of the concrete scenario); absent without a draw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drawn: Option<Drawn>,
+    /// The soaring loop's figures (`guidance.mode = "soar"` only, see
+    /// [`soaring_summary`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub soaring: Option<SoaringSummary>,
+}
+
+/// An encounter climbed at least this much while centring counts as a thermal found
+/// and climbed, m.
+pub const CLIMB_MIN_M: f64 = 50.0;
+
+/// The soaring loop's figures, from the guidance commands (their state), the truth and
+/// the estimates. An *encounter* is a stretch of identify and centre states (entered
+/// on a lift trigger); it is *climbed* when its centring gained at least [`CLIMB_MIN_M`],
+/// *locked* when some estimate of it had trust ≥ `filter.lock_trust` and an error
+/// under [`LOCK_RADIUS_M`]. Errors are the summary's (the nearest existing thermal to
+/// the estimated centre), over the estimates made while centring.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SoaringSummary {
+    /// Lift triggers that started an identify.
+    pub encounters: u64,
+    /// Encounters that reached centring.
+    pub encounters_centred: u64,
+    /// Encounters that reached a locked estimate.
+    pub encounters_locked: u64,
+    /// Encounters climbed (≥ [`CLIMB_MIN_M`] while centring).
+    pub thermals_climbed: u64,
+    /// Whether at least one thermal was found and climbed.
+    pub climbed: bool,
+    /// Sim time at which the first climbed encounter began centring, s.
+    pub time_to_first_climb_s: Option<f64>,
+    /// Climbed encounters per hour of flight.
+    pub thermals_per_hour: Option<f64>,
+    /// Localization error of the estimates made while centring, m.
+    pub centring_err_m: Stats,
+    /// Time spent centring, s.
+    pub centring_time_s: f64,
+    /// Height gained while centring, summed over the encounters, m.
+    pub centring_gain_m: f64,
+    /// `centring_gain_m / centring_time_s`, m/s.
+    pub centring_climb_mps: Option<f64>,
+    /// Fraction of the centring estimates farther from the true centre than its r2:
+    /// orbiting a wrong place.
+    pub wrong_lock_rate: Option<f64>,
+    /// Propulsion energy spent over the run, J.
+    pub motor_energy_j: Option<f64>,
+    /// Time the guidance ran degraded (estimator silent), s.
+    pub estimator_silent_s: f64,
+    /// Transitions by reason (its name, [`soar_reason::name`]).
+    pub transitions: BTreeMap<String, u64>,
+}
+
+/// The soaring figures of a run (`None` unless `guidance.mode = "soar"` and there are
+/// commands). `commands` and `truths` in time order.
+pub fn soaring_summary(
+    scenario: &Scenario,
+    truths: &[PlantTruth],
+    estimates: &[ThermalEstimate],
+    commands: &[GuidanceCommand],
+) -> Option<SoaringSummary> {
+    if scenario.guidance.mode != GuidanceMode::Soar || commands.is_empty() {
+        return None;
+    }
+    let height = |t_ns: u64| truth_at(truths, t_ns).map(|t| -t.position_ned_m[2]);
+    let dt_s = scenario.plant_dt_s();
+    let mut out = SoaringSummary::default();
+    // Centring stretches: (start ns, end ns, encounter index).
+    let mut stretches: Vec<(u64, u64, usize)> = Vec::new();
+    let mut prev: Option<&GuidanceCommand> = None;
+    for c in commands {
+        let t = c.header.sim_time_ns;
+        if c.estimator_silent {
+            out.estimator_silent_s += dt_s;
+        }
+        let changed =
+            prev.is_none_or(|p| p.state != c.state || p.state_since_ns != c.state_since_ns);
+        if changed && prev.is_some() {
+            *out.transitions
+                .entry(soar_reason::name(c.reason).to_string())
+                .or_default() += 1;
+        }
+        let engaged = |st: u32| matches!(st, soar_state::IDENTIFY | soar_state::CENTRE);
+        if engaged(c.state) && !prev.is_some_and(|p| engaged(p.state)) {
+            out.encounters += 1;
+        }
+        if c.state == soar_state::CENTRE {
+            out.centring_time_s += dt_s;
+            match stretches.last_mut() {
+                Some(s) if !changed => s.1 = t,
+                _ => stretches.push((t, t, out.encounters as usize)),
+            }
+        }
+        prev = Some(c);
+    }
+    let mut centred = vec![false; out.encounters as usize + 1];
+    let mut climbed = vec![false; out.encounters as usize + 1];
+    for &(a, b, enc) in &stretches {
+        centred[enc] = true;
+        if let (Some(ha), Some(hb)) = (height(a), height(b)) {
+            let gain = hb - ha;
+            out.centring_gain_m += gain;
+            if gain >= CLIMB_MIN_M && !climbed[enc] {
+                climbed[enc] = true;
+                if out.time_to_first_climb_s.is_none() {
+                    out.time_to_first_climb_s = Some(a as f64 * 1e-9);
+                }
+            }
+        }
+    }
+    out.encounters_centred = centred.iter().filter(|c| **c).count() as u64;
+    out.thermals_climbed = climbed.iter().filter(|c| **c).count() as u64;
+    out.climbed = out.thermals_climbed > 0;
+    let hours = truths.last().map_or(0.0, |t| t.header.sim_time_s()) / 3600.0;
+    out.thermals_per_hour = (hours > 0.0).then(|| out.thermals_climbed as f64 / hours);
+    out.centring_climb_mps =
+        (out.centring_time_s > 0.0).then(|| out.centring_gain_m / out.centring_time_s);
+    // Estimates: which encounter and state each falls in.
+    let lock = scenario.filter.lock_trust;
+    let mut locked = vec![false; out.encounters as usize + 1];
+    let mut errs = Vec::new();
+    let mut wrong = 0usize;
+    let mut enc = 0usize;
+    let mut ci = 0usize;
+    for e in estimates {
+        let t = e.header.sim_time_ns;
+        while ci + 1 < commands.len() && commands[ci + 1].header.sim_time_ns <= t {
+            ci += 1;
+            let engaged = |st: u32| matches!(st, soar_state::IDENTIFY | soar_state::CENTRE);
+            if engaged(commands[ci].state) && !engaged(commands[ci - 1].state) {
+                enc += 1;
+            }
+        }
+        let c = &commands[ci];
+        if !matches!(c.state, soar_state::IDENTIFY | soar_state::CENTRE) {
+            continue;
+        }
+        let Some(tr) = truth_at(truths, t) else {
+            continue;
+        };
+        let Some(th) = scored_thermal(e, tr) else {
+            continue;
+        };
+        let err = centre_error_m(e, th);
+        if !err.is_finite() {
+            continue;
+        }
+        if e.trust >= lock && err < LOCK_RADIUS_M {
+            let last = locked.len() - 1;
+            locked[enc.min(last)] = true;
+        }
+        if c.state == soar_state::CENTRE {
+            errs.push(err);
+            if err > th.r2_m {
+                wrong += 1;
+            }
+        }
+    }
+    out.encounters_locked = locked.iter().filter(|l| **l).count() as u64;
+    out.centring_err_m = stats(&errs);
+    out.wrong_lock_rate = (!errs.is_empty()).then(|| wrong as f64 / errs.len() as f64);
+    out.motor_energy_j = finite(
+        truths
+            .windows(2)
+            .map(|w| {
+                w[0].power_w
+                    * (w[1]
+                        .header
+                        .sim_time_ns
+                        .saturating_sub(w[0].header.sim_time_ns)) as f64
+                    * 1e-9
+            })
+            .sum(),
+    )
+    .filter(|_| truths.len() > 1);
+    Some(out)
 }
 
 fn stats(values: &[f64]) -> Stats {
@@ -295,6 +473,7 @@ pub fn summarize(
             lost: 0,
         },
         drawn: scenario.thermal_field.drawn.clone(),
+        soaring: None,
     }
 }
 
@@ -387,6 +566,36 @@ impl fmt::Display for RunSummary {
             "  messages             {} recorded, {} lost",
             self.messages.recorded, self.messages.lost
         )?;
+        if let Some(s) = &self.soaring {
+            write!(
+                f,
+                "\n  soaring              {} encounters, {} centred, {} locked, {} climbed (first at {}, {} per hour)\n  centring             {} ({} gained, {}), error {} (p95 {}), wrong-lock {}, motor {}, estimator silent {:.1} s",
+                s.encounters,
+                s.encounters_centred,
+                s.encounters_locked,
+                s.thermals_climbed,
+                o(s.time_to_first_climb_s, 0, " s")
+                    .to_string()
+                    .replace("n/a", "never"),
+                o(s.thermals_per_hour, 1, ""),
+                o(Some(s.centring_time_s), 0, " s"),
+                o(Some(s.centring_gain_m), 0, " m"),
+                o(s.centring_climb_mps, 2, " m/s"),
+                o(s.centring_err_m.mean, 1, " m"),
+                o(s.centring_err_m.p95, 1, " m"),
+                o(s.wrong_lock_rate.map(|v| 100.0 * v), 0, " %"),
+                o(s.motor_energy_j, 0, " J"),
+                s.estimator_silent_s
+            )?;
+            if !s.transitions.is_empty() {
+                let list: Vec<String> = s
+                    .transitions
+                    .iter()
+                    .map(|(k, v)| format!("{k} {v}"))
+                    .collect();
+                write!(f, "\n  transitions          {}", list.join(", "))?;
+            }
+        }
         if let Some(d) = &self.drawn {
             let list = |v: &[f64]| {
                 v.iter()

@@ -469,7 +469,8 @@ impl Guidance {
 
     /// Orbit radius for the latest estimate: the fixed one, or the best expected climb
     /// over a search of radii between the tightest turn the bank limit (less a margin)
-    /// allows and 1.5 r2.
+    /// allows and 1.5 r2 (the updraft from the observation model, or a Gaussian
+    /// `wc exp(−(r/r2)²)` for an estimate without zi and w*).
     /// `None` (keep the last radius) without an estimate. `h`: the height at which
     /// the estimate arrived.
     fn orbit_radius_for(&self, h: f64) -> Option<f64> {
@@ -484,20 +485,27 @@ impl Guidance {
         let wstar = e.state_mean[5].max(0.0);
         let r2 = if e.r2_m > 0.0 { e.r2_m } else { 50.0 };
         let r_max = (1.5 * r2).max(r_min);
+        // An estimate without a mixing layer (the EKF, the centroid: zi = w* = 0) is
+        // read as a Gaussian of its centre updraft and radius.
+        let gaussian = e.state_mean[4] <= 0.0 || e.state_mean[5] <= 0.0;
         const STEPS: usize = 24;
         let mut best = (f64::NEG_INFINITY, r_min);
         for i in 0..=STEPS {
             let r = r_min + (r_max - r_min) * i as f64 / STEPS as f64;
-            let w = updraft_models::evaluate(
-                self.observation_model,
-                r,
-                h,
-                zi,
-                wstar,
-                ThermalGains::UNIT,
-                None,
-            )
-            .w_mps;
+            let w = if gaussian {
+                e.wc_mps.max(0.0) * (-(r / r2).powi(2)).exp()
+            } else {
+                updraft_models::evaluate(
+                    self.observation_model,
+                    r,
+                    h,
+                    zi,
+                    wstar,
+                    ThermalGains::UNIT,
+                    None,
+                )
+                .w_mps
+            };
             let phi = (va * va / (G_MPS2 * r)).atan();
             let climb = w - self.airframe.sink_mps(va, phi);
             if climb > best.0 {

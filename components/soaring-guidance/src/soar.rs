@@ -7,7 +7,8 @@
 //!   its time (the search goes on);
 //! - **identify**: the trigger fired (the estimator host restarts its estimator
 //!   around the aircraft at the same reading): passes through a grid centred on the
-//!   estimate (the trigger point until one arrives), widening ×1.5 every
+//!   estimate (the trigger point, drifting with the estimate's drift, until one
+//!   arrives; never farther from it than the widest grid), widening ×1.5 every
 //!   `identify_widen_s` while trust stays below `trust_enter`, every waypoint inside
 //!   the region less its margin;
 //! - **centre**: orbit the estimate (the parent module's orbit);
@@ -271,6 +272,14 @@ impl SoarMachine {
                 let widenings = (since_s / self.cfg.identify_widen_s).floor() as i32;
                 self.grid_m = (self.cfg.identify_grid_m * 1.5f64.powi(widenings))
                     .min(self.cfg.identify_grid_max_m);
+                // The trigger point drifts with the air mass (the estimate's drift).
+                if let Some(e) = estimate
+                    && e.state_mean[2].is_finite()
+                    && e.state_mean[3].is_finite()
+                {
+                    self.trigger_point[0] += e.state_mean[2] * dt_s;
+                    self.trigger_point[1] += e.state_mean[3] * dt_s;
+                }
                 let c = match fresh {
                     Some(e) => {
                         // The grid follows the estimate, but never further from the
