@@ -9,6 +9,16 @@
 //! R = 0.45² (m/s)², P0 = diag(0.0049, 400, 400, 400), X0 = [first measurement, 80 m,
 //! 5 m ahead of the aircraft]. R is clamped at ≥ 40 m after every update.
 //!
+//! [`SoaringEkf::ardusoar`] is the same filter wired as ArduPilot's `AP_Soaring` wires
+//! it (`SoaringController::init_thermalling`, `update_thermalling`; read in its
+//! sources, not copied): the initial strength is the lift trigger's filtered netto
+//! ([`updraft_interfaces::ThermalEstimator::on_lift_trigger`], else the first
+//! measurement), and the centre's drift step is the wind scaled by the low-passed
+//! climb rate over the strength, `wind · Δt · ċ / W` (ArduPilot's `wind_drift`), not
+//! the full wind: `ċ` is the aircraft's vertical speed low-passed at a cutoff of
+//! `1 / (3 τ)`, τ = 2π r / V the time of one orbit of ArduPilot's loiter radius
+//! ([`ARDUSOAR_LOITER_RADIUS_M`]).
+//!
 //! Trust (for the campaign's wrong-lock statistics): `1 − σ_pos / R` clamped to
 //! [0, 1], σ_pos = √((Pxx + Pyy)/2): the EKF's own belief that the centre lies well
 //! inside the thermal. Estimates are emitted at `filter.update_hz`.
@@ -34,9 +44,29 @@ pub const R_MIN_M: f64 = 40.0;
 /// The initial centre sits this far ahead of the aircraft, m.
 pub const AHEAD_M: f64 = 5.0;
 
+/// The loiter radius ArduSoar's circling time constant uses, m (ArduPlane's
+/// `WP_LOITER_RAD` default is 60 m; a small glider's 40 m is taken here).
+pub const ARDUSOAR_LOITER_RADIUS_M: f64 = 40.0;
+
+/// How the centre moves between updates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Drift {
+    /// With the full wind the aircraft infers (this project's `ekf`).
+    FullWind,
+    /// ArduSoar's: the wind scaled by the low-passed climb rate over the strength.
+    ClimbScaled {
+        /// Low-passed vertical speed of the aircraft, m/s.
+        climb_mps: f64,
+    },
+}
+
 /// The soaring EKF.
 #[derive(Debug, Clone)]
 pub struct SoaringEkf {
+    drift: Drift,
+    /// Initial strength for the next initialisation (ArduSoar: the trigger's reading).
+    init_strength: Option<f64>,
+    code: u32,
     x: Vector4<f64>,
     p: Matrix4<f64>,
     initialised: bool,
@@ -53,6 +83,9 @@ pub struct SoaringEkf {
 impl SoaringEkf {
     pub fn new(config: &FilterConfig, mass_kg: f64) -> Self {
         Self {
+            drift: Drift::FullWind,
+            init_strength: None,
+            code: estimator_code::EKF,
             x: Vector4::zeros(),
             p: Matrix4::from_diagonal(&Vector4::from(P0_DIAG)),
             initialised: false,
@@ -64,6 +97,23 @@ impl SoaringEkf {
             seq: 0,
             used_since_output: 0,
             rejected: 0,
+        }
+    }
+
+    /// The filter as ArduPilot's soaring controller wires it (see the module docs).
+    pub fn ardusoar(config: &FilterConfig, mass_kg: f64) -> Self {
+        Self {
+            drift: Drift::ClimbScaled { climb_mps: 0.0 },
+            code: estimator_code::ARDUSOAR,
+            ..Self::new(config, mass_kg)
+        }
+    }
+
+    /// Sets the strength the next initialisation starts from (the lift trigger's
+    /// filtered netto), m/s; ignored unless finite.
+    pub fn set_initial_strength(&mut self, w_mps: f64) {
+        if w_mps.is_finite() {
+            self.init_strength = Some(w_mps);
         }
     }
 
@@ -88,14 +138,37 @@ impl SoaringEkf {
         let wind = wind_estimate_ne(nav, energy.airspeed_mps);
         if !self.initialised {
             let yaw = nav.euler_rad[2];
-            self.x = Vector4::new(z, R0_M, px + AHEAD_M * yaw.cos(), py + AHEAD_M * yaw.sin());
+            let w0 = self.init_strength.take().unwrap_or(z);
+            self.x = Vector4::new(w0, R0_M, px + AHEAD_M * yaw.cos(), py + AHEAD_M * yaw.sin());
             self.p = Matrix4::from_diagonal(&Vector4::from(P0_DIAG));
             self.initialised = true;
             self.next_output_ns = t_ns;
+            if let Drift::ClimbScaled { climb_mps } = &mut self.drift {
+                *climb_mps = -nav.velocity_ned_mps[2];
+            }
         } else {
             let dt = t_ns.saturating_sub(self.last_time_ns) as f64 * 1e-9;
-            self.x[2] += wind[0] * dt;
-            self.x[3] += wind[1] * dt;
+            match &mut self.drift {
+                Drift::FullWind => {
+                    self.x[2] += wind[0] * dt;
+                    self.x[3] += wind[1] * dt;
+                }
+                Drift::ClimbScaled { climb_mps } => {
+                    let va = energy.airspeed_mps.max(1.0);
+                    let tau = std::f64::consts::TAU * ARDUSOAR_LOITER_RADIUS_M / va;
+                    // First-order low-pass at a cutoff of 1 / (3 τ) Hz.
+                    let rc = 3.0 * tau / std::f64::consts::TAU;
+                    let a = dt / (dt + rc);
+                    *climb_mps += a * (-nav.velocity_ned_mps[2] - *climb_mps);
+                    let k = if self.x[0].abs() > 1e-3 {
+                        (*climb_mps / self.x[0]).clamp(-1.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    self.x[2] += wind[0] * dt * k;
+                    self.x[3] += wind[1] * dt * k;
+                }
+            }
             self.p += Matrix4::from_diagonal(&Vector4::from(Q_DIAG));
             self.update(z, px, py);
         }
@@ -154,7 +227,7 @@ impl SoaringEkf {
         let used = std::mem::take(&mut self.used_since_output);
         ThermalEstimate {
             header,
-            estimator: estimator_code::EKF,
+            estimator: self.code,
             particle_count: 0,
             state_mean: [x, y, wind[0], wind[1], 0.0, 0.0],
             state_cov: cov,
@@ -183,6 +256,11 @@ impl updraft_interfaces::ThermalEstimator for SoaringEkf {
     }
     fn rejected_measurements(&self) -> u64 {
         SoaringEkf::rejected_measurements(self)
+    }
+    fn on_lift_trigger(&mut self, filtered_netto_mps: f64) {
+        if self.code == estimator_code::ARDUSOAR {
+            self.set_initial_strength(filtered_netto_mps);
+        }
     }
 }
 
@@ -228,6 +306,45 @@ mod tests {
             }
         }
         assert_eq!(ekf.rejected_measurements(), 72);
+    }
+
+    #[test]
+    fn ardusoar_drifts_with_the_climb_scaled_wind_and_starts_from_the_trigger() {
+        // Air moving east at 3 m/s; the aircraft level (climb 0): ArduSoar's centre
+        // stays where it started, the full-wind EKF's moves 3 m/s east.
+        let mut ardu = SoaringEkf::ardusoar(&FilterConfig::default(), 2.5);
+        ardu.set_initial_strength(1.7);
+        let mut ekf = SoaringEkf::new(&FilterConfig::default(), 2.5);
+        let mut nav = NavState::default();
+        let mut e = EnergyRate::default();
+        let (mut a0, mut b0, mut a1, mut b1) = (None, None, None, None);
+        for k in 0..500u64 {
+            let t = k * 20_000_000;
+            nav.header.sim_time_ns = t;
+            nav.position_ned_m = [0.0, 0.0, -300.0];
+            nav.velocity_ned_mps = [12.0, 3.0, 0.0];
+            nav.euler_rad = [0.0, 0.0, 0.0];
+            e.header = nav.header;
+            e.airspeed_mps = 12.0;
+            e.netto_mps = 0.0;
+            let x = ardu.handle(&e, &nav);
+            let y = ekf.handle(&e, &nav);
+            if k == 0 {
+                assert_eq!(x.unwrap().estimator, estimator_code::ARDUSOAR);
+                a0 = x.map(|v| v.state_mean);
+                b0 = y.map(|v| v.state_mean);
+                assert_eq!(ardu.state()[0], 1.7);
+            }
+            if k == 499 {
+                a1 = Some(ardu.state());
+                b1 = Some(ekf.state());
+            }
+        }
+        let (a0, b0, a1, b1) = (a0.unwrap(), b0.unwrap(), a1.unwrap(), b1.unwrap());
+        // 9.98 s of 3 m/s: the EKF's centre moved ≈ 30 m east (its update pulls a
+        // little), ArduSoar's well under 1 m.
+        assert!((b1[3] - b0[1] - 29.9).abs() < 2.0, "{b1:?} {b0:?}");
+        assert!((a1[3] - a0[1]).abs() < 1.0, "{a1:?} {a0:?}");
     }
 
     #[test]

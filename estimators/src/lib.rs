@@ -45,6 +45,7 @@ fn build_seeded(scenario: &Scenario, seed: u64) -> Box<dyn ThermalEstimator> {
             Box::new(ThermalFilter::new(f, mass_kg, seed))
         }
         EstimatorKind::Ekf => Box::new(SoaringEkf::new(f, mass_kg)),
+        EstimatorKind::Ardusoar => Box::new(SoaringEkf::ardusoar(f, mass_kg)),
         EstimatorKind::Centroid => Box::new(LiftCentroid::new(f, mass_kg)),
         EstimatorKind::Peak => Box::new(PeakLift::new(f, mass_kg)),
     }
@@ -150,6 +151,9 @@ impl Component for Estimator {
                     r.restarts,
                 );
                 self.inner = build_seeded(&r.scenario, seed);
+                if let Some(f) = r.trigger.filtered_mps() {
+                    self.inner.on_lift_trigger(f);
+                }
                 r.last = None;
             }
         }

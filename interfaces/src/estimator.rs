@@ -25,4 +25,7 @@ pub trait ThermalEstimator: Send + std::fmt::Debug {
     fn cloud(&self, _max: usize, out: &mut Vec<Particle>) {
         out.clear();
     }
+    /// Told, right after a restart on the lift trigger, the trigger's filtered netto
+    /// climb rate (m/s); an estimator that starts from it (ArduSoar) keeps it.
+    fn on_lift_trigger(&mut self, _filtered_netto_mps: f64) {}
 }

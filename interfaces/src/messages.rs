@@ -219,6 +219,8 @@ pub mod estimator_code {
     pub const CENTROID: u32 = EstimatorKind::Centroid.code();
     /// Strongest-lift-of-the-last-minute baseline.
     pub const PEAK: u32 = EstimatorKind::Peak.code();
+    /// ArduSoar as ArduPilot wires it.
+    pub const ARDUSOAR: u32 = EstimatorKind::Ardusoar.code();
 }
 
 /// The estimator's belief after an update.

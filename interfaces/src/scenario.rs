@@ -601,11 +601,14 @@ pub enum EstimatorKind {
     /// The strongest lift of the last minute, where it was measured: the simplest
     /// estimator, and the template for a new one.
     Peak = 6,
+    /// ArduSoar as ArduPilot wires it: the EKF's core, initial strength from the lift
+    /// trigger, the centre drifting with the climb-scaled wind.
+    Ardusoar = 7,
 }
 
 impl EstimatorKind {
     /// Every estimator, in table order.
-    pub const ALL: [EstimatorKind; 7] = [
+    pub const ALL: [EstimatorKind; 8] = [
         Self::Pf,
         Self::Apf,
         Self::Rpf,
@@ -613,6 +616,7 @@ impl EstimatorKind {
         Self::Ekf,
         Self::Centroid,
         Self::Peak,
+        Self::Ardusoar,
     ];
     /// The particle filters (the estimators `filter.particles` applies to).
     pub const PARTICLE_FILTERS: [EstimatorKind; 4] = [Self::Pf, Self::Apf, Self::Rpf, Self::Rapf];
@@ -626,6 +630,7 @@ impl EstimatorKind {
             Self::Ekf => "ekf",
             Self::Centroid => "centroid",
             Self::Peak => "peak",
+            Self::Ardusoar => "ardusoar",
         }
     }
     /// Code carried in [`crate::ThermalEstimate::estimator`]: the discriminant.
@@ -647,7 +652,7 @@ impl EstimatorKind {
     pub fn default_k1(self) -> f64 {
         match self {
             Self::Pf | Self::Apf | Self::Rpf => 0.5,
-            Self::Rapf | Self::Ekf | Self::Centroid | Self::Peak => 0.1,
+            Self::Rapf | Self::Ekf | Self::Centroid | Self::Peak | Self::Ardusoar => 0.1,
         }
     }
 
