@@ -295,6 +295,29 @@ fn lockstep_run_matches_with_a_drawn_thermal() {
 }
 
 #[test]
+fn lockstep_run_matches_in_the_soaring_loop() {
+    // The soaring state machine with a thermal on its first leg: search, the lift
+    // trigger (guidance reads EnergyRate), the estimator's restart, centring; realistic
+    // sensors.
+    let mut s = updraft_interfaces::embedded("soaring")
+        .unwrap()
+        .scenario()
+        .unwrap();
+    s.thermal_field.draw = None;
+    s.thermal_field.thermals = vec![Default::default()];
+    s.aircraft = Default::default();
+    s.guidance.soar.pattern = updraft_interfaces::SearchPattern::ExpandingSquare;
+    s.duration_s = 60.0;
+    assert_same_as_pipeline(&s, "match-soaring");
+    let rec = updraft_pipeline::run(&s).unwrap();
+    assert!(
+        rec.commands
+            .iter()
+            .any(|c| c.state == updraft_interfaces::soar_state::CENTRE)
+    );
+}
+
+#[test]
 fn two_lockstep_runs_with_one_seed_record_identical_payloads() {
     let s = busy_scenario(20.0);
     let (a, _) = run_to_completion(&s, "same-a", &[]);

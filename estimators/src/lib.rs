@@ -79,6 +79,8 @@ struct Restart {
     restarts: u64,
     /// Rejected measurements of the estimators replaced.
     rejected_before: u64,
+    /// Estimates published so far (the topic's sequence runs on across restarts).
+    published: u64,
 }
 
 impl Estimator {
@@ -117,6 +119,7 @@ impl Component for Estimator {
             last: None,
             restarts: 0,
             rejected_before: 0,
+            published: 0,
         });
         Ok(Self {
             kind: scenario.filter.kind,
@@ -157,8 +160,10 @@ impl Component for Estimator {
                 r.last = None;
             }
         }
-        let out = self.inner.handle(e, n);
-        if let (Some(r), Some(o)) = (&mut self.restart, &out) {
+        let mut out = self.inner.handle(e, n);
+        if let (Some(r), Some(o)) = (&mut self.restart, &mut out) {
+            o.header.seq = r.published;
+            r.published += 1;
             r.last = Some(*o);
         }
         out

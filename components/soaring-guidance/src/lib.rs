@@ -700,6 +700,69 @@ mod tests {
     }
 
     #[test]
+    fn soar_mode_a_silent_estimator_falls_back_to_search_and_degrades_guidance() {
+        use updraft_interfaces::{Component, Tick, soar_reason, soar_state};
+        let mut s = Scenario::default();
+        s.guidance.mode = GuidanceMode::Soar;
+        s.guidance.target = GuidanceTarget::Estimate;
+        let mut g = Guidance::from_scenario(&s).unwrap();
+        let nav = nav_at(0.0, 0.0, 12.0, 0.0);
+        let mut est = ThermalEstimate {
+            state_mean: [20.0, 0.0, 0.0, 0.0, ZI_MEAN_M, WSTAR_MEAN_MPS],
+            r2_m: 80.0,
+            wc_mps: 2.0,
+            trust: 0.9,
+            ..Default::default()
+        };
+        let mut last = GuidanceCommand::default();
+        let mut states = vec![];
+        for k in 0..1000u64 {
+            let t = k * 20_000_000;
+            let energy = EnergyRate {
+                header: Header {
+                    sim_time_ns: t,
+                    tick: k,
+                    seq: k,
+                },
+                netto_mps: 2.0,
+                ..Default::default()
+            };
+            est.header.sim_time_ns = t;
+            // Estimates at 5 Hz for 10 s, then none.
+            let e = (k % 10 == 0 && k < 500).then_some(&est);
+            let input = GuidanceInput {
+                nav: Some(&nav),
+                truth: None,
+                estimate: e,
+                energy: Some(&energy),
+            };
+            last = Component::step(
+                &mut g,
+                Tick {
+                    index: k,
+                    sim_time_ns: t,
+                },
+                input,
+            );
+            if states.last() != Some(&last.state) {
+                states.push(last.state);
+            }
+            assert_eq!(last.mode, guidance_code::SOAR);
+            assert!(last.bank_cmd_rad.is_finite());
+        }
+        // Lift from the first reading: the trigger fires at 2 s, the trusted estimate
+        // takes identify straight to centre.
+        assert_eq!(
+            states,
+            [soar_state::SEARCH, soar_state::CENTRE, soar_state::SEARCH]
+        );
+        assert_eq!(last.reason, soar_reason::ESTIMATOR_SILENT);
+        assert!(last.estimator_silent && g.degraded());
+        // Silent from 3 s after the last estimate (tick 490): tick 640.
+        assert_eq!(last.state_since_ns, 640 * 20_000_000 + 20_000_000);
+    }
+
+    #[test]
     fn non_finite_nav_is_rejected_and_counted() {
         let s = Scenario::default();
         let mut g = Guidance::new(&s, 1);
