@@ -28,7 +28,7 @@ fn scenario_list_names_both_embedded_scenarios() {
         .lines()
         .map(|l| l.split_whitespace().next().unwrap())
         .collect();
-    assert_eq!(names, ["default", "climatology"], "{out}");
+    assert_eq!(names, ["default", "climatology", "soaring"], "{out}");
     assert!(
         out.lines().all(|l| l.split_whitespace().count() > 3),
         "{out}"
@@ -101,7 +101,7 @@ fn a_bad_draw_key_is_refused_with_the_key_named() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("neither an embedded scenario (default, climatology) nor a file"),
+        err.contains("neither an embedded scenario (default, climatology, soaring) nor a file"),
         "{err}"
     );
 }

@@ -11,9 +11,11 @@ use updraft_pipeline::run;
 /// The default thermal (origin, drifting with the default wind) 150 m ahead of the
 /// start, the expanding square's first leg through it; realistic sensors.
 fn thermal_ahead(kind: EstimatorKind, duration_s: f64) -> Scenario {
-    let mut s = Scenario::default();
-    s.duration_s = duration_s;
-    s.steady_state_start_s = 0.0;
+    let mut s = Scenario {
+        duration_s,
+        steady_state_start_s: 0.0,
+        ..Scenario::default()
+    };
     s.sensors.preset = updraft_interfaces::SensorPreset::Realistic;
     s.filter.kind = kind;
     s.filter.k2_w = 5.0;
