@@ -18,7 +18,7 @@ use updraft_flight_recorder::{DecodeError, FlightLog, LogError, Recordable, Stam
 use updraft_interfaces::{
     EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate, stats, topics,
 };
-use updraft_pipeline::summary::summarize_streams;
+use updraft_pipeline::summary::{soaring_summary, summarize_streams};
 
 use crate::{CliResult, Error, out};
 
@@ -505,6 +505,7 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
         update.borrow_mut().push(e.update_time_us * 1e-3)
     });
     let mut summary = file.summary;
+    summary.soaring = soaring_of(log, &scenario);
     if !recorded {
         // Not the default scenario's run: say so rather than print its name and seed.
         summary.scenario = "(not recorded)".into();
@@ -659,6 +660,24 @@ impl LogSummary {
         }
         s
     }
+}
+
+/// The soaring loop's figures of a soar-mode log (`None` for any other). They need
+/// the whole flight's truth, estimates and commands at once, so those are read into
+/// memory for a soar-mode log only.
+pub fn soaring_of(
+    log: &FlightLog,
+    scenario: &Scenario,
+) -> Option<updraft_pipeline::SoaringSummary> {
+    if scenario.guidance.mode != updraft_interfaces::GuidanceMode::Soar {
+        return None;
+    }
+    soaring_summary(
+        scenario,
+        &log.read_sorted::<PlantTruth>(),
+        &log.read_sorted::<ThermalEstimate>(),
+        &log.read_sorted::<updraft_interfaces::GuidanceCommand>(),
+    )
 }
 
 /// The replay part of a summary, for a replayed (georeferenced) flight only; `None`

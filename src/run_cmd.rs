@@ -562,6 +562,7 @@ pub fn summarize_file(
         return Err("the file is not complete (no summary section)".into());
     }
     let mut summary = crate::log_cmd::stream_summary(&log, scenario, |_| {}).summary;
+    summary.soaring = crate::log_cmd::soaring_of(&log, scenario);
     summary.end_reason = end_reason
         .and_then(RunEnd::from_code)
         .map(|e| e.name().to_string());
