@@ -24,6 +24,7 @@
 use std::collections::VecDeque;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -48,6 +49,9 @@ use updraft_runtime::{
 pub const LOOPBACK_TELEMETRY_TIMEOUT: Duration = Duration::from_secs(1);
 /// How often the bridge looks at its link when nothing arrives (heartbeat, loss).
 pub const POLL_PERIOD: Duration = Duration::from_millis(100);
+/// Loopback: while a tick the plant has acknowledged waits for its telemetry, the
+/// bridge looks again this often (the link thread's wake-up is the normal path).
+pub const HELD_TICK_RECHECK: Duration = Duration::from_millis(1);
 /// Live: ticks the bridge holds while the bench catches up (≈ 80 s at 50 Hz); older
 /// ones are dropped and counted late, so memory stays bounded.
 pub const MAX_HELD_TICKS: usize = 4096;
@@ -57,6 +61,19 @@ fn cfg_err(m: impl std::fmt::Display) -> RuntimeError {
 }
 
 type SendFn = Box<dyn FnMut(&[u8]) -> std::io::Result<()> + Send>;
+
+/// Wake-ups of the bridge the link thread could not deliver (printed at the end; the
+/// bridge then finds the data at its next timed look, [`HELD_TICK_RECHECK`]).
+static WAKE_FAILURES: AtomicU64 = AtomicU64::new(0);
+
+fn wake(waker: &Option<(Bus, Waker)>) {
+    let ok = waker
+        .as_ref()
+        .is_some_and(|(_, w)| w.notify(wake_id::DATA).is_ok());
+    if !ok {
+        WAKE_FAILURES.fetch_add(1, Ordering::Relaxed);
+    }
+}
 
 /// The write side of the link, set by the reader thread once the peer is known.
 #[derive(Clone, Default)]
@@ -156,9 +173,7 @@ fn open_link(
                                 if tx.send(item).is_err() {
                                     return;
                                 }
-                                if let Some((_, w)) = &waker {
-                                    let _ = w.notify(wake_id::DATA);
-                                }
+                                wake(&waker);
                             }
                             // A udpout peer not listening yet: try again.
                             Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
@@ -225,9 +240,7 @@ fn open_link(
                                 if tx.send(item).is_err() {
                                     return;
                                 }
-                                if let Some((_, w)) = &waker {
-                                    let _ = w.notify(wake_id::DATA);
-                                }
+                                wake(&waker);
                             }
                             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                             Err(e) => {
@@ -611,9 +624,14 @@ impl BridgeShell {
         if self.ended {
             return Ok(Flow::Done);
         }
+        let next = if self.held.is_some() {
+            HELD_TICK_RECHECK
+        } else {
+            POLL_PERIOD
+        };
         Ok(match flow {
             Flow::Done => Flow::Done,
-            _ => Flow::WaitUntil(Instant::now() + POLL_PERIOD),
+            _ => Flow::WaitUntil(Instant::now() + next),
         })
     }
 
@@ -643,6 +661,10 @@ impl BridgeShell {
             s.link_losses,
             self.send_failures
         );
+        let missed = WAKE_FAILURES.load(Ordering::Relaxed);
+        if missed > 0 {
+            eprintln!("mavlink-bridge: note: {missed} wake-ups from the link thread not delivered");
+        }
         let l = sorted_finite(self.latency_ns.iter().copied());
         let ms = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.3} ms", x * 1e-6));
         eprintln!(
