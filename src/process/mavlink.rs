@@ -114,8 +114,17 @@ fn open_link(
     bus: &str,
     out: LinkOut,
     tx: Sender<Rx>,
+    fifo_priority: Option<i32>,
 ) -> Result<bool, RuntimeError> {
     let bus = bus.to_string();
+    // Realtime: the thread takes the process's SCHED_FIFO class itself (a new thread
+    // does not inherit it: SCHED_RESET_ON_FORK), or a loaded machine delays every
+    // datagram by milliseconds.
+    let fifo = move || {
+        if let Some(p) = fifo_priority {
+            let _ = updraft_runtime::realtime::enter_fifo(p);
+        }
+    };
     // The thread's own node: iceoryx2 ports stay in the thread that made them.
     let notifier = move || -> Option<(Bus, Waker)> {
         let b = Bus::open_sibling(&bus, "mavlink-bridge-rx").ok()?;
@@ -150,6 +159,7 @@ fn open_link(
             spawn(
                 "mavlink-rx",
                 Box::new(move || {
+                    fifo();
                     let waker = notifier();
                     let mut buf = vec![0u8; 65536];
                     loop {
@@ -194,6 +204,7 @@ fn open_link(
             spawn(
                 "mavlink-rx",
                 Box::new(move || {
+                    fifo();
                     let waker = notifier();
                     let opened: std::io::Result<(Box<dyn Read + Send>, SendFn)> = (|| {
                         let (r, w): (Box<dyn Read + Send>, Box<dyn Write + Send>) = match &a {
@@ -344,6 +355,8 @@ struct BridgeShell {
     received: VecDeque<(u64, Instant)>,
     latency_ns: Vec<f64>,
     ended: bool,
+    /// Live: every other component is up (before that the telemetry is not ticked).
+    bench_up: bool,
     shown_link: LinkState,
     shown_degradation: u32,
     shown_unknown: u64,
@@ -522,6 +535,11 @@ impl BridgeShell {
     }
 
     fn step_live(&mut self) -> Result<Flow, RuntimeError> {
+        if !self.bench_up {
+            // Tick 0 is the first attitude once every component can take it.
+            self.core.restart_clock();
+            return Ok(Flow::Wait);
+        }
         for a in &mut self.down_acks {
             let of = a.of();
             let b = &mut self.barrier;
@@ -598,7 +616,14 @@ impl BridgeShell {
             )));
         }
         let now = self.now_ns(Instant::now());
-        self.core.poll(now);
+        if self.live && !self.bench_up {
+            self.bench_up = updraft_runtime::bus::ack_streams(&self.down_acks, false).is_empty();
+        }
+        // Live: the companion announces itself (heartbeat, stream requests) once the
+        // bench can take telemetry.
+        if !self.live || self.bench_up {
+            self.core.poll(now);
+        }
         let flow = if self.live {
             self.step_live()?
         } else {
@@ -708,7 +733,9 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
     let (tx, rx) = channel();
     let link_out = LinkOut::default();
     let wake = bus.wake_listener(me.name())?;
-    let datagram = open_link(&address, &cfg.bus, link_out.clone(), tx)?;
+    let fifo = (cfg.clock == updraft_runtime::ClockMode::Realtime)
+        .then(|| updraft_runtime::realtime::fifo_priority(me));
+    let datagram = open_link(&address, &cfg.bus, link_out.clone(), tx, fifo)?;
     let others: Vec<ComponentId> = [
         ComponentId::EnergyEstimator,
         ComponentId::ThermalEstimator,
@@ -761,6 +788,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         received: VecDeque::new(),
         latency_ns: Vec::new(),
         ended: false,
+        bench_up: false,
         shown_link: LinkState::Waiting,
         shown_degradation: 0,
         shown_unknown: 0,

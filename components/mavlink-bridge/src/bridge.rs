@@ -424,6 +424,19 @@ impl MavlinkBridge {
         std::mem::take(&mut self.outbox)
     }
 
+    /// Forgets the telemetry clock: the next ATTITUDE is tick 0 again (live mode,
+    /// while the bench is not up yet: nobody would take the ticks).
+    pub fn restart_clock(&mut self) {
+        self.boot_t0_ms = None;
+        self.last_boot_ms = 0;
+        self.t0_sim_ns = 0;
+        self.telemetry_ns = None;
+        self.next_live_tick = 0;
+        self.live.clear();
+        self.attitude = Sample::default();
+        self.attitude_fresh = false;
+    }
+
     /// Ticks closed by the telemetry (live mode), oldest first.
     pub fn take_live_tick(&mut self) -> Option<LiveTick> {
         self.live.pop_front()
