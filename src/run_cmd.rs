@@ -23,11 +23,8 @@ use crate::{CliResult, out};
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::scoring::localization_error_m;
 use updraft_interfaces::stats::{percentile_sorted, sorted_finite};
-use updraft_interfaces::{
-    AirData, EnergyRate, GuidanceCommand, NavState, PlantTruth, Scenario, ThermalEstimate, Topic,
-    ack_flags,
-};
-use updraft_pipeline::{RunEnd, RunRecord, RunSummary};
+use updraft_interfaces::{PlantTruth, Scenario, ThermalEstimate, Topic, ack_flags};
+use updraft_pipeline::{RunEnd, RunSummary};
 use updraft_runtime::bus::ack_streams;
 use updraft_runtime::{
     AckIn, Bus, ClockMode, ComponentId, EventLoop, Exit, Flow, In, Signal, Waker, wake_id,
@@ -68,9 +65,13 @@ pub struct RunArgs {
     /// realtime the plant paces ticks to the wall clock.
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     pub clock: ClockMode,
-    /// The MCAP flight log to write.
+    /// The MCAP flight log to write (created new: an existing file is kept unless
+    /// --force; checked before any process starts).
     #[arg(long, default_value = "updraft.mcap")]
     pub out: PathBuf,
+    /// Replace an existing --out file (a symlink there is replaced, never followed).
+    #[arg(long)]
+    pub force: bool,
     /// Bus name (services `updraft/<bus>/...`): give concurrent runs different ones.
     #[arg(long, default_value = updraft_interfaces::DEFAULT_BUS)]
     pub bus: String,
@@ -254,7 +255,9 @@ fn spawn(
         .stdout(Stdio::null());
     match id {
         ComponentId::FlightRecorder => {
-            cmd.arg("--out").arg(&args.out);
+            // The launcher created the file (new) before starting anyone; the recorder
+            // replaces that empty file.
+            cmd.arg("--out").arg(&args.out).arg("--force");
         }
         ComponentId::ThermalEstimator => {
             cmd.arg("--cloud-hz").arg(args.cloud_hz.to_string());
@@ -332,6 +335,10 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
         )
         .into());
     }
+    // The output is checked, and created new, before any process starts.
+    drop(updraft_interfaces::files::create_new(
+        &args.out, args.force,
+    )?);
     let scenario_file =
         std::env::temp_dir().join(format!("updraft-{}-{}.toml", args.bus, std::process::id()));
     std::fs::write(&scenario_file, scenario.to_toml())?;
@@ -554,18 +561,11 @@ pub fn summarize_file(
     if !log.is_complete() {
         return Err("the file is not complete (no summary section)".into());
     }
-    let record = RunRecord {
-        truths: log.read_all::<PlantTruth>().messages,
-        navs: log.read_all::<NavState>().messages,
-        airs: log.read_all::<AirData>().messages,
-        energies: log.read_all::<EnergyRate>().messages,
-        estimates: log.read_all::<ThermalEstimate>().messages,
-        commands: log.read_all::<GuidanceCommand>().messages,
-        end: end_reason.and_then(RunEnd::from_code),
-    };
-    let mut summary = record.summary(scenario);
+    let mut summary = crate::log_cmd::stream_summary(&log, scenario, |_| {}).summary;
+    summary.end_reason = end_reason
+        .and_then(RunEnd::from_code)
+        .map(|e| e.name().to_string());
     let lost = log.losses().map(|r| r.total().lost).unwrap_or(0);
-    summary.messages.recorded = log.message_count();
     summary.messages.lost = lost;
     Ok((summary, lost))
 }
