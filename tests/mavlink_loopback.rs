@@ -25,7 +25,9 @@ fn scratch(name: &str) -> std::path::PathBuf {
     dir.join(format!("{}-{name}", std::process::id()))
 }
 
-fn run(tag: &str, extra: &[&str]) -> (FlightLog, String) {
+/// Runs the bench; returns its flight log (the file stays until the test removes it:
+/// the log is read from it) and standard error.
+fn run(tag: &str, extra: &[&str]) -> (FlightLog, String, std::path::PathBuf) {
     let out = scratch(&format!("{tag}.mcap"));
     let bus = format!("mavlb-{tag}-{}", std::process::id());
     let mut args = vec![
@@ -42,14 +44,13 @@ fn run(tag: &str, extra: &[&str]) -> (FlightLog, String) {
     args.extend_from_slice(extra);
     let o = common::updraft(&args);
     let log = FlightLog::open(&out).unwrap();
-    let _ = std::fs::remove_file(&out);
-    (log, String::from_utf8_lossy(&o.stderr).into_owned())
+    (log, String::from_utf8_lossy(&o.stderr).into_owned(), out)
 }
 
 #[test]
 fn the_loopback_matches_the_direct_bench_to_mavlink_precision() {
-    let (direct, _) = run("direct", &[]);
-    let (lb, err) = run("loopback", &["--mavlink-loopback", "--mavlink-command"]);
+    let (direct, _, f1) = run("direct", &[]);
+    let (lb, err, f2) = run("loopback", &["--mavlink-loopback", "--mavlink-command"]);
     assert!(direct.is_complete() && lb.is_complete());
     assert_eq!(lb.losses().map(|l| l.total().lost), Ok(0));
 
