@@ -126,4 +126,7 @@ fn the_loopback_matches_the_direct_bench_to_mavlink_precision() {
         err.contains("mavlink-bridge: telemetry-in to estimate-out"),
         "{err}"
     );
+    for f in [f1, f2] {
+        let _ = std::fs::remove_file(f);
+    }
 }
