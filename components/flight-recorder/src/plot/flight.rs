@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use plotters::style::RGBColor;
-use updraft_interfaces::{EnergyRate, NavState, PlantTruth, ThermalEstimate, ThermalTruth};
+use updraft_interfaces::{
+    EnergyRate, GuidanceCommand, NavState, PlantTruth, ThermalEstimate, ThermalTruth, soar_state,
+};
 
 use super::{
     ESTIMATE, MEASURED, MapPlot, Mark, Panel, PlotError, Series, TRUTH, VMarker, map_plot,
@@ -39,6 +41,7 @@ pub struct FlightData {
     pub energies: Vec<EnergyRate>,
     pub estimates: Vec<ThermalEstimate>,
     pub clouds: Vec<ParticleCloud>,
+    pub commands: Vec<GuidanceCommand>,
 }
 
 impl FlightData {
@@ -64,12 +67,54 @@ impl FlightData {
             energies: log.read_sorted::<EnergyRate>(),
             estimates: log.read_sorted::<ThermalEstimate>(),
             clouds: log.read_sorted::<ParticleCloud>(),
+            commands: log.read_sorted::<GuidanceCommand>(),
         }
     }
 
     pub fn has_truth(&self) -> bool {
         !self.truths.is_empty()
     }
+
+    /// Whether guidance flew the soaring state machine (its commands carry a state).
+    pub fn has_soar_states(&self) -> bool {
+        self.commands.iter().any(|c| c.state != soar_state::NONE)
+    }
+}
+
+/// The soaring states drawn, with their colours.
+const SOAR_STATES: [(u32, RGBColor); 5] = [
+    (soar_state::SEARCH, RGBColor(86, 180, 233)),
+    (soar_state::DETECT, RGBColor(240, 228, 66)),
+    (soar_state::IDENTIFY, RGBColor(230, 159, 0)),
+    (soar_state::CENTRE, RGBColor(0, 158, 115)),
+    (soar_state::LEAVE, RGBColor(204, 121, 167)),
+];
+
+/// Track points (east, north) per soaring state, one every half second.
+fn track_by_state(d: &FlightData) -> Vec<(u32, Vec<(f64, f64)>)> {
+    SOAR_STATES
+        .iter()
+        .map(|&(st, _)| {
+            let pts = d
+                .commands
+                .iter()
+                .filter(|c| c.state == st && c.header.tick % 25 == 0)
+                .filter_map(|c| {
+                    if d.has_truth() {
+                        truth_at(&d.truths, c.header.sim_time_ns)
+                            .map(|t| (t.position_ned_m[1], t.position_ned_m[0]))
+                    } else {
+                        let i = d
+                            .navs
+                            .partition_point(|n| n.header.sim_time_ns <= c.header.sim_time_ns);
+                        i.checked_sub(1)
+                            .map(|i| (d.navs[i].position_ned_m[1], d.navs[i].position_ned_m[0]))
+                    }
+                })
+                .collect();
+            (st, pts)
+        })
+        .collect()
 }
 
 fn t_s(ns: u64) -> f64 {
@@ -136,6 +181,17 @@ pub fn map_figure(d: &FlightData) -> MapPlot {
         )
         .with_width(2),
     );
+    if d.has_soar_states() {
+        for ((st, pts), (_, color)) in track_by_state(d).into_iter().zip(SOAR_STATES) {
+            if !pts.is_empty() {
+                series.push(
+                    Series::line(soar_state::name(st), pts, color)
+                        .with_mark(Mark::Dots)
+                        .with_width(3),
+                );
+            }
+        }
+    }
     series.push(
         Series::line(
             "estimated centre",
@@ -362,6 +418,36 @@ pub fn timeseries_panels(d: &FlightData) -> Vec<Panel> {
     );
     trust.y_range = Some((-0.05, 1.05));
     panels.push(trust);
+    if d.has_soar_states() {
+        let height: Vec<(f64, f64)> = if truth {
+            d.truths
+                .iter()
+                .map(|t| (t_s(t.header.sim_time_ns), -t.position_ned_m[2]))
+                .collect()
+        } else {
+            d.navs
+                .iter()
+                .map(|n| (t_s(n.header.sim_time_ns), -n.position_ned_m[2]))
+                .collect()
+        };
+        panels.push(Panel::new(
+            "height (m)",
+            vec![Series::line("aircraft", height, RGBColor(120, 120, 120))],
+        ));
+        let mut states = Panel::new(
+            "soaring state (1 search, 2 detect, 3 identify, 4 centre, 5 leave)",
+            vec![Series::line(
+                "state",
+                d.commands
+                    .iter()
+                    .map(|c| (t_s(c.header.sim_time_ns), f64::from(c.state)))
+                    .collect(),
+                ESTIMATE,
+            )],
+        );
+        states.y_range = Some((0.5, 5.5));
+        panels.push(states);
+    }
     if let (false, Some(p)) = (truth, panels.first_mut()) {
         p.note = Some("no truth in this log (real flight): estimates only".to_string());
     }
