@@ -307,11 +307,11 @@ pub mod guidance_code {
     pub const RANDOM_PASSES: u32 = 0;
     pub const CENTRING: u32 = 1;
     /// The soaring state machine (`guidance.mode = "soar"`); its state is
-    /// [`GuidanceCommand::state`].
+    /// [`super::GuidanceCommand::state`].
     pub const SOAR: u32 = 2;
 }
 
-/// States of the soaring state machine, as carried in [`GuidanceCommand::state`].
+/// States of the soaring state machine, as carried in [`super::GuidanceCommand::state`].
 pub mod soar_state {
     /// Not the soaring state machine (the paper's modes).
     pub const NONE: u32 = 0;
@@ -340,7 +340,7 @@ pub mod soar_state {
 }
 
 /// Why the soaring state machine made its last transition, as carried in
-/// [`GuidanceCommand::reason`].
+/// [`super::GuidanceCommand::reason`].
 pub mod soar_reason {
     /// No transition yet (or not the soaring state machine).
     pub const NONE: u32 = 0;
