@@ -722,6 +722,25 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn soar_columns_only_when_a_run_flew_the_soaring_loop_and_they_read_back() {
+        let plain = runs_csv(&[row(0, EstimatorKind::Rapf, Some(5.0))]);
+        assert!(!plain.lines().next().unwrap().contains("soar."));
+        let mut r = row(0, EstimatorKind::Rapf, Some(5.0));
+        r.soar_climbed = Some(1);
+        r.soar_encounters = Some(2);
+        r.soar_centring_err_mean_m = Some(7.5);
+        let text = runs_csv(&[r.clone(), row(1, EstimatorKind::Ekf, None)]);
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        for c in SOAR_COLUMNS {
+            assert!(header.contains(&c), "{c} missing");
+        }
+        assert!(!header.iter().any(|h| h.starts_with("thermal.")));
+        let back = parse_runs_csv(&text, Path::new("runs.csv")).unwrap();
+        assert_eq!(back[0].1, r);
+        assert!(!back[1].1.has_soar());
+    }
+
+    #[test]
     fn drawn_columns_come_last_and_only_with_a_draw() {
         let text = runs_csv(&[
             drawn_row(0, EstimatorKind::Rapf, 1400.0, 2.5),

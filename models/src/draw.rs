@@ -391,6 +391,42 @@ mod tests {
     }
 
     #[test]
+    fn the_soaring_draw_places_one_to_four_thermals_with_lifetimes_and_a_random_start() {
+        let mut counts = [0usize; 5];
+        let mut first_mid_early = 0;
+        for seed in 0..400 {
+            let mut s = embedded("soaring").unwrap().scenario().unwrap();
+            s.seed = seed;
+            let r = resolve_draw(&s);
+            r.validate().unwrap();
+            let n = r.thermal_field.thermals.len();
+            assert_eq!(
+                r.thermal_field.drawn.as_ref().unwrap().thermal_count,
+                Some(n as u32)
+            );
+            counts[n] += 1;
+            for t in &r.thermal_field.thermals {
+                assert!((600.0..=1800.0).contains(&t.lifetime_s), "{t:?}");
+                // Mid-life within the run.
+                let mid = t.appear_s + t.lifetime_s / 2.0;
+                assert!((0.0..=1800.0).contains(&mid), "{t:?}");
+            }
+            let t0 = &r.thermal_field.thermals[0];
+            if t0.appear_s + t0.lifetime_s / 2.0 <= 900.0 {
+                first_mid_early += 1;
+            }
+            let a = &r.aircraft;
+            assert!(a.start_north_m.abs() <= 1500.0 && a.start_east_m.abs() <= 1500.0);
+            assert!((0.0..360.0).contains(&a.start_heading_deg));
+            // The region is the scenario's: nothing drawn enlarges it.
+            assert_eq!(r.thermal_field.region_size_m, 4000.0);
+        }
+        assert_eq!(counts[0], 0);
+        assert!(counts[1..].iter().all(|c| *c > 70), "{counts:?}");
+        assert_eq!(first_mid_early, 400);
+    }
+
+    #[test]
     fn a_long_run_enlarges_the_region_to_hold_the_track() {
         let mut s = climatology(1);
         s.thermal_field.draw.as_mut().unwrap().drift_min_mps = 4.0;
