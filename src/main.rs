@@ -22,6 +22,7 @@ mod log_cmd;
 mod model_cmd;
 mod process;
 mod progress;
+mod run_checks;
 mod run_cmd;
 mod scenario_args;
 mod scenario_cmd;

@@ -135,6 +135,9 @@ struct Figures {
     /// Plant ack wall time per tick (realtime), for the latency.
     plant_wall_ns: Vec<u64>,
     latency_ns: Vec<f64>,
+    /// Per component (indexed like `ComponentId::ALL`, realtime): wall time from the
+    /// plant's start of a tick to the component's ack of it, ns.
+    lag_ns: [Vec<f64>; 6],
     truth: Option<PlantTruth>,
     estimate: Option<ThermalEstimate>,
 }
@@ -176,14 +179,20 @@ impl Observer {
                         f.plant_wall_ns[k] = ack.wall_time_ns;
                     }
                 }
-                ComponentId::ThermalEstimator
-                    if realtime && ack.published[Topic::ThermalEstimate] > 0 =>
-                {
+                c if realtime && ack.flags & ack_flags::FINAL == 0 => {
                     let k = ack.header.tick as usize;
                     if let Some(&p) = f.plant_wall_ns.get(k)
                         && p > 0
                     {
-                        f.latency_ns.push(ack.wall_time_ns.saturating_sub(p) as f64);
+                        let lag = ack.wall_time_ns.saturating_sub(p) as f64;
+                        if c == ComponentId::ThermalEstimator
+                            && ack.published[Topic::ThermalEstimate] > 0
+                        {
+                            f.latency_ns.push(lag);
+                        }
+                        if let Some(i) = ComponentId::ALL.iter().position(|x| *x == c) {
+                            f.lag_ns[i].push(lag);
+                        }
                     }
                 }
                 _ => {}
@@ -407,9 +416,27 @@ fn supervise(
 
     // The summary comes from the file: what was recorded is what the run produced.
     let mut lost = 0;
+    let mut health = Vec::new();
+    let ticks_run = figures.last_tick.map_or(0, |k| k + 1);
     match summarize_file(&args.out, scenario, figures.end_reason) {
-        Ok((summary, file_lost)) => {
+        Ok((summary, file_lost, log)) => {
             lost = file_lost;
+            health = crate::run_checks::health_lines(&crate::run_checks::last_health(&log));
+            if realtime {
+                health.extend(crate::run_checks::lag_lines(
+                    &crate::run_checks::median_lags(&figures.lag_ns),
+                ));
+            }
+            // Only a run that reached its end is held to its rates.
+            if figures.end_reason.is_some() && failures.is_empty() && interrupted.is_none() {
+                let on_time = realtime.then_some((figures.on_time, figures.ticks_seen));
+                let d = crate::run_checks::deliveries(&log, scenario, ticks_run);
+                let lags = crate::run_checks::median_lags(&figures.lag_ns);
+                let last = crate::run_checks::last_health(&log);
+                failures.extend(crate::run_checks::fell_behind(
+                    &d, on_time, &last, &lags, scenario,
+                ));
+            }
             let printed = if args.json {
                 out::println(serde_json::to_string_pretty(&summary)?)
             } else {
@@ -452,7 +479,6 @@ fn supervise(
         );
         // Every tick the plant ran counts: one whose ack this observer missed is
         // neither on time nor late above, so say so rather than let it vanish.
-        let ticks_run = figures.last_tick.map_or(0, |k| k + 1);
         if figures.ticks_seen != ticks_run {
             eprintln!(
                 "  note: the plant ran {ticks_run} ticks; {} of their acks were not seen",
@@ -466,6 +492,9 @@ fn supervise(
             ms(percentile_sorted(&latency, 99.0)),
             figures.latency_ns.len()
         );
+    }
+    for h in &health {
+        eprintln!("  health               {h}");
     }
     eprintln!("  flight log           {}", args.out.display());
     if lost > 0 {
@@ -488,13 +517,13 @@ fn supervise(
     })
 }
 
-/// Reads the recorded run back and summarises it with the pipeline's summary; returns
-/// it and the number of lost messages.
+/// Reads the recorded run back and summarises it with the pipeline's summary (streamed
+/// from the file); returns it, the number of lost messages and the log.
 pub fn summarize_file(
     path: &std::path::Path,
     scenario: &Scenario,
     end_reason: Option<u32>,
-) -> Result<(RunSummary, u64), String> {
+) -> Result<(RunSummary, u64, FlightLog), String> {
     let log = FlightLog::open(path).map_err(|e| e.to_string())?;
     if !log.is_complete() {
         return Err("the file is not complete (no summary section)".into());
@@ -505,5 +534,5 @@ pub fn summarize_file(
         .map(|e| e.name().to_string());
     let lost = log.losses().map(|r| r.total().lost).unwrap_or(0);
     summary.messages.lost = lost;
-    Ok((summary, lost))
+    Ok((summary, lost, log))
 }

@@ -108,6 +108,12 @@ pub struct ClockConfig {
     /// Command latency d ≥ 1, plant ticks: guidance output of tick k acts at tick k + d.
     /// Default 4 (80 ms at 50 Hz, a companion computer's command path).
     pub command_latency_ticks: u32,
+    /// `updraft run --clock realtime` fails when fewer than this fraction of the
+    /// plant's ticks started on time. Default 0.5.
+    pub min_on_time_fraction: f64,
+    /// `updraft run` fails when a component recorded fewer than this fraction of the
+    /// messages its rate calls for (truths, estimates, commands). Default 0.9.
+    pub min_delivered_fraction: f64,
 }
 
 impl Default for ClockConfig {
@@ -115,6 +121,8 @@ impl Default for ClockConfig {
         Self {
             plant_hz: 50.0,
             command_latency_ticks: 4,
+            min_on_time_fraction: 0.5,
+            min_delivered_fraction: 0.9,
         }
     }
 }
@@ -1059,6 +1067,18 @@ impl Scenario {
 
         let k = &self.clock;
         c.within("clock.plant_hz", k.plant_hz, 1.0, 1000.0);
+        c.within(
+            "clock.min_on_time_fraction",
+            k.min_on_time_fraction,
+            0.0,
+            1.0,
+        );
+        c.within(
+            "clock.min_delivered_fraction",
+            k.min_delivered_fraction,
+            0.0,
+            1.0,
+        );
         if !(1..=50).contains(&k.command_latency_ticks) {
             c.fail(format!(
                 "clock.command_latency_ticks must be in [1, 50], got {}",

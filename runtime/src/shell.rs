@@ -138,6 +138,9 @@ pub fn open_bus(me: ComponentId, cfg: &ProcessConfig) -> Result<Bus, RuntimeErro
 pub struct Shell {
     pub bus: Bus,
     me: ComponentId,
+    /// The components whose acks gate a tick (`me.upstream()` unless opened with
+    /// [`Shell::open_with_upstream`]).
+    upstream: &'static [ComponentId],
     upstream_acks: Vec<AckIn>,
     /// The plant's acks, where the plant is not upstream (for its final ack only).
     plant_acks: Option<AckIn>,
@@ -153,26 +156,48 @@ impl Shell {
     /// up). Create the stage's ports on `shell.bus` next, then hand both to
     /// [`run_stage`].
     pub fn open<S: Stage>(cfg: &ProcessConfig) -> Result<Self, RuntimeError> {
+        Self::open_with_upstream::<S>(cfg, S::ID.upstream())
+    }
+
+    /// As [`Shell::open`], gated by the acks of `upstream` only (a subset of
+    /// `S::ID.upstream()`): the stage reads the other inputs as they come.
+    pub fn open_with_upstream<S: Stage>(
+        cfg: &ProcessConfig,
+        upstream: &'static [ComponentId],
+    ) -> Result<Self, RuntimeError> {
         let me = S::ID;
         let bus = open_bus(me, cfg)?;
-        let upstream_acks = me
-            .upstream()
+        let upstream_acks = upstream
             .iter()
             .map(|c| bus.ack_subscriber(*c))
             .collect::<Result<Vec<_>, _>>()?;
-        let plant_acks = if me.upstream().contains(&ComponentId::SimPlant) {
+        let plant_acks = if upstream.contains(&ComponentId::SimPlant) {
             None
         } else {
             Some(bus.ack_subscriber(ComponentId::SimPlant)?)
         };
         let health_out = bus.publisher::<Health>(Topic::Health)?;
-        let wakers = me
-            .downstream()
+        // In realtime every process that feeds a stage wakes it (not only the last
+        // of its inputs): a stage gated on fewer inputs than it reads
+        // ([`Shell::open_with_upstream`]) still runs when a slow one has not answered.
+        let mut wake = me.downstream();
+        if cfg.clock == ClockMode::Realtime {
+            for d in ComponentId::ALL {
+                if d != ComponentId::FlightRecorder
+                    && d.upstream().contains(&me)
+                    && !wake.contains(&d)
+                {
+                    wake.push(d);
+                }
+            }
+        }
+        let wakers = wake
             .iter()
             .map(|c| bus.waker(c.name()))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
-            gate: AckGate::new(me.upstream()),
+            gate: AckGate::new(upstream),
+            upstream,
             health: HealthReporter::new(me, &cfg.scenario),
             bus,
             me,
@@ -242,7 +267,7 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
                     let t = TickIn {
                         tick: next,
                         sim_time_ns: acks[0].header.sim_time_ns,
-                        upstream: shell.me.upstream(),
+                        upstream: shell.upstream,
                         acks: &acks,
                     };
                     let mut published = TopicCounts::default();

@@ -2,18 +2,24 @@
 //! `k` (and `PlantTruth[k]` when `guidance.target = truth`) in, the `GuidanceCommand`
 //! of tick `k` out (the `updraft_soaring_guidance` core). It closes the
 //! loop: it wakes the plant, which applies the command at tick `k + d`.
+//!
+//! In realtime with `guidance.target = truth` a tick waits for the plant and the
+//! sensors only, not for the estimator: the newest estimate that has arrived is used,
+//! so a stalled or slow estimator does not stop the commands the plant flies on.
 
 use updraft_interfaces::{
-    Component, GuidanceCommand, NavState, PlantTruth, ThermalEstimate, Topic, TopicCounts,
-    component,
+    Component, GuidanceCommand, GuidanceTarget, NavState, PlantTruth, ThermalEstimate, Topic,
+    TopicCounts, component,
 };
-use updraft_runtime::{ComponentId, In, Out, RuntimeError};
+use updraft_runtime::{ClockMode, ComponentId, In, Out, RuntimeError};
 use updraft_soaring_guidance::{Guidance, GuidanceInput};
 
 use updraft_runtime::shell::{Ending, ProcessConfig, Shell, Stage, TickIn, run_stage};
 
 struct GuidanceStage {
     core: Guidance,
+    /// Whether a tick waits for the estimator's ack (else: the newest estimate).
+    gated_on_estimate: bool,
     truth_in: In<PlantTruth>,
     nav_in: In<NavState>,
     estimate_in: In<ThermalEstimate>,
@@ -33,7 +39,11 @@ impl Stage for GuidanceStage {
     fn handle(&mut self, t: &TickIn, published: &mut TopicCounts) -> Result<(), RuntimeError> {
         let truth = t.take(&mut self.truth_in, ComponentId::SimPlant)?;
         let nav = t.take(&mut self.nav_in, ComponentId::SensorBridge)?;
-        let estimate = t.take(&mut self.estimate_in, ComponentId::ThermalEstimator)?;
+        let estimate = if self.gated_on_estimate {
+            t.take(&mut self.estimate_in, ComponentId::ThermalEstimator)?
+        } else {
+            self.estimate_in.latest()
+        };
         let tick = t.core_tick();
         let input = GuidanceInput {
             nav: nav.as_ref(),
@@ -51,8 +61,16 @@ impl Stage for GuidanceStage {
 
 pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
     let s = &cfg.scenario;
-    let shell = Shell::open::<GuidanceStage>(cfg)?;
+    let gated_on_estimate =
+        !(cfg.clock == ClockMode::Realtime && s.guidance.target == GuidanceTarget::Truth);
+    const WITHOUT_ESTIMATOR: &[ComponentId] = &[ComponentId::SimPlant, ComponentId::SensorBridge];
+    let shell = if gated_on_estimate {
+        Shell::open::<GuidanceStage>(cfg)?
+    } else {
+        Shell::open_with_upstream::<GuidanceStage>(cfg, WITHOUT_ESTIMATOR)?
+    };
     let mut stage = GuidanceStage {
+        gated_on_estimate,
         core: component::build(s),
         truth_in: shell.bus.subscriber(Topic::PlantTruth)?,
         nav_in: shell.bus.subscriber(Topic::NavState)?,

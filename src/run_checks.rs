@@ -1,0 +1,286 @@
+//! What `updraft run` checks in its flight log besides the summary: whether every
+//! component kept up (the messages its rate calls for were recorded; in realtime,
+//! enough plant ticks started on time), and what each component's Health counted
+//! (rejected, late and missing inputs). A run that falls below a threshold
+//! (`clock.min_delivered_fraction`, `clock.min_on_time_fraction`) fails and names
+//! the component and by how much.
+
+use std::collections::BTreeMap;
+
+use updraft_flight_recorder::FlightLog;
+use updraft_interfaces::{Health, Scenario, topics};
+use updraft_runtime::ComponentId;
+
+/// One component's recorded output against what its rate calls for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Delivery {
+    pub component: ComponentId,
+    pub topic: &'static str,
+    pub recorded: u64,
+    pub expected: u64,
+}
+
+impl Delivery {
+    /// Recorded / expected (1 when nothing was expected).
+    pub fn fraction(&self) -> f64 {
+        if self.expected == 0 {
+            1.0
+        } else {
+            self.recorded as f64 / self.expected as f64
+        }
+    }
+}
+
+/// The rate-bound outputs of a run of `ticks` plant ticks: truths and commands every
+/// tick, estimates every `ticks_per_filter_update` ticks from tick 0.
+pub fn deliveries(log: &FlightLog, scenario: &Scenario, ticks: u64) -> Vec<Delivery> {
+    let per_update = scenario.ticks_per_filter_update();
+    let estimates = if ticks == 0 {
+        0
+    } else {
+        (ticks - 1) / per_update + 1
+    };
+    [
+        (ComponentId::SimPlant, topics::PLANT_TRUTH, ticks),
+        (
+            ComponentId::ThermalEstimator,
+            topics::THERMAL_ESTIMATE,
+            estimates,
+        ),
+        (
+            ComponentId::SoaringGuidance,
+            topics::GUIDANCE_COMMAND,
+            ticks,
+        ),
+    ]
+    .into_iter()
+    .map(|(component, topic, expected)| Delivery {
+        component,
+        topic,
+        recorded: log.topic_count(topic),
+        expected,
+    })
+    .collect()
+}
+
+/// The last Health of each component in the log.
+pub fn last_health(log: &FlightLog) -> BTreeMap<u32, Health> {
+    let mut last = BTreeMap::new();
+    for h in log.messages::<Health>().filter_map(Result::ok) {
+        last.insert(h.msg.component, h.msg);
+    }
+    last
+}
+
+/// The summary's Health lines: one per component that counted a rejected, late or
+/// missing input.
+pub fn health_lines(health: &BTreeMap<u32, Health>) -> Vec<String> {
+    health
+        .values()
+        .filter(|h| h.rejected_inputs + h.late_inputs + h.missing_inputs > 0)
+        .map(|h| {
+            let name = ComponentId::from_code(h.component).map_or("unknown", ComponentId::name);
+            format!(
+                "{name}: {} ticks handled, {} inputs missing, {} late, {} rejected",
+                h.ticks_handled, h.missing_inputs, h.late_inputs, h.rejected_inputs
+            )
+        })
+        .collect()
+}
+
+/// Median wall time from the plant's start of a tick to each component's ack of it,
+/// ms (realtime; `lag_ns` indexed like `ComponentId::ALL`; components with no
+/// sample left out).
+pub fn median_lags(lag_ns: &[Vec<f64>; 6]) -> Vec<(ComponentId, f64)> {
+    ComponentId::ALL
+        .iter()
+        .zip(lag_ns)
+        .filter_map(|(c, v)| {
+            let v = updraft_interfaces::stats::sorted_finite(v.iter().copied());
+            updraft_interfaces::stats::percentile_sorted(&v, 50.0).map(|p| (*c, p * 1e-6))
+        })
+        .collect()
+}
+
+/// The component that adds the most time to a tick over its slowest input, with its
+/// own share, ms (`None` without lags).
+fn slowest(lags: &[(ComponentId, f64)]) -> Option<(ComponentId, f64, f64)> {
+    let lag = |c: ComponentId| lags.iter().find(|l| l.0 == c).map_or(0.0, |l| l.1);
+    lags.iter()
+        .filter(|(c, _)| *c != ComponentId::FlightRecorder)
+        .map(|&(c, l)| {
+            let inputs = c.upstream().iter().map(|u| lag(*u)).fold(0.0, f64::max);
+            (c, l, l - inputs)
+        })
+        .max_by(|a, b| a.2.total_cmp(&b.2))
+}
+
+/// The summary's lag lines (realtime): each component's median lag behind the plant.
+pub fn lag_lines(lags: &[(ComponentId, f64)]) -> Vec<String> {
+    if lags.is_empty() {
+        return Vec::new();
+    }
+    let list: Vec<String> = lags.iter().map(|(c, l)| format!("{c} {l:.2} ms")).collect();
+    vec![format!("tick start to ack (p50): {}", list.join(", "))]
+}
+
+/// The failures of a run that fell behind: each delivery below
+/// `clock.min_delivered_fraction`; a component whose Health counted more missing
+/// inputs than that fraction allows (the component that adds the most lag, from
+/// `lags`, is named as the one that fell behind); and (realtime: `on_time` = ticks on
+/// time, ticks seen) an on-time rate below `clock.min_on_time_fraction`.
+pub fn fell_behind(
+    deliveries: &[Delivery],
+    on_time: Option<(u64, u64)>,
+    health: &BTreeMap<u32, Health>,
+    lags: &[(ComponentId, f64)],
+    scenario: &Scenario,
+) -> Vec<String> {
+    let min_d = scenario.clock.min_delivered_fraction;
+    let mut out: Vec<String> = deliveries
+        .iter()
+        .filter(|d| d.fraction() < min_d)
+        .map(|d| {
+            format!(
+                "{} fell behind: {} of {} {} messages recorded ({:.1} %, below \
+                 clock.min_delivered_fraction = {min_d}; {} missing)",
+                d.component,
+                d.recorded,
+                d.expected,
+                d.topic,
+                100.0 * d.fraction(),
+                d.expected.saturating_sub(d.recorded)
+            )
+        })
+        .collect();
+    let tick_ms = 1e3 / scenario.clock.plant_hz;
+    for h in health.values() {
+        let got = h.ticks_handled.saturating_sub(h.missing_inputs);
+        if h.ticks_handled == 0 || got as f64 / h.ticks_handled as f64 >= min_d {
+            continue;
+        }
+        let name = ComponentId::from_code(h.component).map_or("unknown", ComponentId::name);
+        let culprit = match slowest(lags) {
+            Some((c, total, own)) => format!(
+                "{c} fell behind: it acknowledged a tick {total:.1} ms after the plant \
+                 started it (p50; {own:.1} ms of that its own, a tick is {tick_ms:.1} ms); "
+            ),
+            None => String::new(),
+        };
+        out.push(format!(
+            "{culprit}{name} had its inputs for {got} of {} ticks ({:.1} %, below \
+             clock.min_delivered_fraction = {min_d}; {} missing, {} late)",
+            h.ticks_handled,
+            100.0 * got as f64 / h.ticks_handled as f64,
+            h.missing_inputs,
+            h.late_inputs
+        ));
+    }
+    if let Some((on, seen)) = on_time
+        && seen > 0
+    {
+        let f = on as f64 / seen as f64;
+        let min = scenario.clock.min_on_time_fraction;
+        if f < min {
+            let culprit = match slowest(lags) {
+                Some((c, total, own)) => format!(
+                    "{c} fell behind: it acknowledged a tick {total:.1} ms after the plant \
+                     started it (p50; {own:.1} ms of that its own, a tick is {tick_ms:.1} ms); "
+                ),
+                None => String::new(),
+            };
+            out.push(format!(
+                "{culprit}{on} of {seen} plant ticks had every answer in time ({:.1} %, \
+                 below clock.min_on_time_fraction = {min})",
+                100.0 * f
+            ));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn health_lines_name_components_with_counts() {
+        let mut h = BTreeMap::new();
+        for (c, missing) in [(ComponentId::SimPlant, 396), (ComponentId::SensorBridge, 0)] {
+            h.insert(
+                c.code(),
+                Health {
+                    component: c.code(),
+                    ticks_handled: 401,
+                    missing_inputs: missing,
+                    late_inputs: 5,
+                    ..Health::default()
+                },
+            );
+        }
+        h.get_mut(&ComponentId::SensorBridge.code())
+            .unwrap()
+            .late_inputs = 0;
+        assert_eq!(
+            health_lines(&h),
+            ["sim-plant: 401 ticks handled, 396 inputs missing, 5 late, 0 rejected"]
+        );
+    }
+
+    #[test]
+    fn a_component_below_the_threshold_is_named_with_its_shortfall() {
+        let s = Scenario::default();
+        let d = [
+            Delivery {
+                component: ComponentId::ThermalEstimator,
+                topic: topics::THERMAL_ESTIMATE,
+                recorded: 261,
+                expected: 401,
+            },
+            Delivery {
+                component: ComponentId::SimPlant,
+                topic: topics::PLANT_TRUTH,
+                recorded: 401,
+                expected: 401,
+            },
+        ];
+        let mut health = BTreeMap::new();
+        health.insert(
+            ComponentId::SimPlant.code(),
+            Health {
+                component: ComponentId::SimPlant.code(),
+                ticks_handled: 400,
+                missing_inputs: 396,
+                ..Health::default()
+            },
+        );
+        let lags = [
+            (ComponentId::SensorBridge, 0.2),
+            (ComponentId::EnergyEstimator, 0.3),
+            (ComponentId::ThermalEstimator, 70.0),
+            (ComponentId::SoaringGuidance, 70.4),
+        ];
+        let f = fell_behind(&d, Some((4, 401)), &health, &lags, &s);
+        assert_eq!(f.len(), 3, "{f:?}");
+        assert!(
+            f[0].starts_with("thermal-estimator fell behind: 261 of 401"),
+            "{f:?}"
+        );
+        assert!(
+            f[0].contains("65.1 %") && f[0].contains("140 missing"),
+            "{f:?}"
+        );
+        assert!(
+            f[1].starts_with("thermal-estimator fell behind: it acknowledged a tick 70.0 ms")
+                && f[1].contains("69.7 ms of that its own")
+                && f[1].contains("sim-plant had its inputs for 4 of 400 ticks"),
+            "{f:?}"
+        );
+        assert!(
+            f[2].starts_with("thermal-estimator fell behind")
+                && f[2].contains("4 of 401 plant ticks had every answer in time"),
+            "{f:?}"
+        );
+        assert!(fell_behind(&d[1..], Some((400, 401)), &BTreeMap::new(), &lags, &s).is_empty());
+    }
+}
