@@ -253,6 +253,35 @@ fn describe(status: &ExitStatus) -> String {
     }
 }
 
+/// Takes the bus for this launcher: an exclusive lock on a file named after it in the
+/// temp dir, held until the launcher exits (the kernel drops it with the process, so
+/// a killed run leaves nothing stale). A second start on the same bus fails here, at
+/// once, however close together the two start.
+fn lock_bus(bus: &str) -> CliResult<std::fs::File> {
+    let safe: String = bus
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect();
+    let path = std::env::temp_dir().join(format!("updraft-bus-{safe}.lock"));
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| format!("cannot open the bus lock {}: {e}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(format!(
+            "bus {bus:?} is in use by another run (it holds {}); pass --bus NAME",
+            path.display()
+        )
+        .into()),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(format!("cannot lock {}: {e}", path.display()).into())
+        }
+    }
+}
+
 /// Runs the bench; its exit status is one of [`EXIT_STATUS_HELP`].
 pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     // The children get the concrete scenario: a draw is resolved once, here, so every
@@ -262,6 +291,7 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     if args.cloud_hz != 0.0 {
         crate::process::estimator::cloud_period_ns(args.cloud_hz, scenario.clock.plant_hz)?;
     }
+    let _bus_lock = lock_bus(&args.bus)?;
     let (bus, cleaned) = Bus::open(&args.bus, updraft_runtime::LAUNCHER)?;
     if cleaned > 0 {
         eprintln!("removed {cleaned} dead node(s) of an earlier run");
