@@ -260,7 +260,13 @@ fn describe(status: &ExitStatus) -> String {
 fn lock_bus(bus: &str) -> CliResult<std::fs::File> {
     let safe: String = bus
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     let path = std::env::temp_dir().join(format!("updraft-bus-{safe}.lock"));
     let f = std::fs::OpenOptions::new()
@@ -448,9 +454,25 @@ fn supervise(
     let mut lost = 0;
     let mut health = Vec::new();
     let ticks_run = figures.last_tick.map_or(0, |k| k + 1);
+    // A run that did not reach its end says why, not "unknown".
+    let stopped_why = match exit {
+        Exit::Signal(s) => Some(format!("interrupted ({})", s.name())),
+        Exit::Orphaned => Some("interrupted (parent process gone)".to_string()),
+        Exit::Done | Exit::ShutdownRequested => failures.first().map(|f| format!("stopped: {f}")),
+    };
     match summarize_file(&args.out, scenario, figures.end_reason) {
-        Ok((summary, file_lost, log)) => {
+        Ok((mut summary, file_lost, log)) => {
             lost = file_lost;
+            if summary.end_reason.is_none() {
+                summary.end_reason = stopped_why;
+            }
+            if !log.is_complete() {
+                failures.push(format!(
+                    "flight log {}: not finished by the recorder; the summary is of what \
+                     could be read",
+                    args.out.display()
+                ));
+            }
             health = crate::run_checks::health_lines(&crate::run_checks::last_health(&log));
             if realtime {
                 health.extend(crate::run_checks::lag_lines(
@@ -548,16 +570,14 @@ fn supervise(
 }
 
 /// Reads the recorded run back and summarises it with the pipeline's summary (streamed
-/// from the file); returns it, the number of lost messages and the log.
+/// from the file, also when the recorder did not finish it: the caller checks
+/// [`FlightLog::is_complete`]); returns it, the number of lost messages and the log.
 pub fn summarize_file(
     path: &std::path::Path,
     scenario: &Scenario,
     end_reason: Option<u32>,
 ) -> Result<(RunSummary, u64, FlightLog), String> {
     let log = FlightLog::open(path).map_err(|e| e.to_string())?;
-    if !log.is_complete() {
-        return Err("the file is not complete (no summary section)".into());
-    }
     let mut summary = crate::log_cmd::stream_summary(&log, scenario, |_| {}).summary;
     summary.end_reason = end_reason
         .and_then(RunEnd::from_code)

@@ -28,7 +28,9 @@ fn two_simultaneous_starts_on_one_bus_one_runs_one_is_refused() {
     let (won, lost) = (ok[0], 1 - ok[0]);
     assert_eq!(results[lost].0.code(), Some(1));
     assert!(
-        results[lost].2.contains(&format!("bus {name:?} is in use by another run")),
+        results[lost]
+            .2
+            .contains(&format!("bus {name:?} is in use by another run")),
         "{}",
         results[lost].2
     );
