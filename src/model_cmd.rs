@@ -50,6 +50,13 @@ pub fn run(cmd: ModelCommand) -> CliResult {
     }
 }
 
+/// Largest boundary-layer depth (and |height|) the model is evaluated at, m.
+const MAX_ZI_M: f64 = 2.0e4;
+/// Largest convective velocity scale, m/s.
+const MAX_WSTAR_MPS: f64 = 50.0;
+/// Largest distance from the thermal's centre, m.
+const MAX_R_M: f64 = 1.0e6;
+
 /// Longest CSV line read, bytes: a longer one (or input without newlines, such as
 /// `/dev/zero`) is an error naming its line, not unbounded memory.
 pub const MAX_LINE_BYTES: u64 = 64 << 10;
@@ -181,6 +188,21 @@ pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) 
                 format!("line {line_no}: r_m is a distance and must be >= 0, got {r}").into(),
             );
         }
+        // The models are fits to the convective boundary layer: beyond these bounds
+        // their formulas return numbers that mean nothing (1e300 m gave -1.1e8 m/s).
+        for (name, v, max) in [
+            ("zi_m", zi, MAX_ZI_M),
+            ("wstar_mps", ws, MAX_WSTAR_MPS),
+            ("h_m", h.abs(), MAX_ZI_M),
+            ("r_m", r, MAX_R_M),
+        ] {
+            if v > max {
+                return Err(format!(
+                    "line {line_no}: {name} = {v:e} is beyond the model's range (|{name}| <= {max})"
+                )
+                .into());
+            }
+        }
         let area = i_a.map(num).transpose()?.unwrap_or(0.0);
         let sink = if area > 0.0 {
             let n = match i_n {
@@ -272,6 +294,11 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("line 1 is longer than 64 KiB"), "{e}");
+        let e = run_csv("zi_m,wstar_mps,h_m,r_m\n1e300,2.56,300,0\n").unwrap_err();
+        assert!(
+            e.contains("line 2: zi_m = 1e300 is beyond the model's range"),
+            "{e}"
+        );
         let e = run_csv("zi_m,wstar_mps,h_m,r_m,h_m\n1401,2.56,300,0,1\n").unwrap_err();
         assert!(e.contains("\"h_m\" twice"), "{e}");
         let out = run_csv("\u{feff}zi_m,wstar_mps,h_m,r_m\r\n1401,2.56,300,0\r\n").unwrap();

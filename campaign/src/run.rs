@@ -97,7 +97,20 @@ impl Plan {
                 .values()
                 .iter()
                 .map(|v| {
-                    base.with_override(vary.key(), v)
+                    // A swept duration moves a steady-state start it would pass, as
+                    // `--duration` does.
+                    let swept = if vary.key() == "duration_s" {
+                        v.parse::<f64>()
+                            .map_err(|e| format!("not a number: {e}"))
+                            .and_then(|d| {
+                                base.with_duration(d)
+                                    .map(|(s, _)| s)
+                                    .map_err(|e| e.to_string())
+                            })
+                    } else {
+                        base.with_override(vary.key(), v).map_err(|e| e.to_string())
+                    };
+                    swept
                         .map(|s| (v.clone(), s))
                         .map_err(|e| Error::Config(format!("sweep {}={v}: {e}", vary.key())))
                 })
@@ -431,6 +444,16 @@ mod tests {
         assert!(e.starts_with("sweep filter.nope=1: "), "{e}");
         let e = bad(&|c| c.vary = Some("filter.particles=0".parse().unwrap()));
         assert!(e.contains("filter.particles"), "{e}");
+        let mut c = CampaignConfig::new(Scenario::default());
+        c.vary = Some("duration_s=10,30".parse().unwrap());
+        let plan = Plan::new(&c).expect("a swept duration clamps the steady-state start");
+        assert!(
+            plan.scenarios
+                .iter()
+                .all(|(_, s)| s.steady_state_start_s < s.duration_s)
+        );
+        let e = bad(&|c| c.vary = Some("duration_s=-1".parse().unwrap()));
+        assert!(e.contains("duration_s"), "{e}");
     }
 
     #[test]
