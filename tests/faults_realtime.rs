@@ -57,8 +57,13 @@ fn an_overloaded_estimator_fails_the_run_and_is_named() {
 #[test]
 fn a_stalled_estimator_does_not_stop_guidance_with_target_truth() {
     let out = scratch("stall.mcap");
+    // The stall makes ticks late (the estimator's answers are part of a tick): not
+    // what this test is about, so the on-time threshold is off.
+    let sc = scenario("stall.toml", "[clock]\nmin_on_time_fraction = 0.0\n");
     let b = Bench::start(&[
         "run",
+        "--scenario",
+        sc.to_str().unwrap(),
         "--clock",
         "realtime",
         "--duration",
