@@ -1,5 +1,5 @@
 //! What `updraft run` checks in its flight log besides the summary: whether every
-//! component kept up (the messages its rate calls for were recorded; in realtime,
+//! component kept up (a truth and a command recorded per tick; in realtime,
 //! enough plant ticks started on time), and what each component's Health counted
 //! (rejected, late and missing inputs). A run that falls below a threshold
 //! (`clock.min_delivered_fraction`, `clock.min_on_time_fraction`) fails and names
@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::{Health, Scenario, topics};
+
 use updraft_runtime::ComponentId;
 
 /// One component's recorded output against what its rate calls for.
@@ -31,34 +32,20 @@ impl Delivery {
     }
 }
 
-/// The rate-bound outputs of a run of `ticks` plant ticks: truths and commands every
-/// tick, estimates every `ticks_per_filter_update` ticks from tick 0.
-pub fn deliveries(log: &FlightLog, scenario: &Scenario, ticks: u64) -> Vec<Delivery> {
-    let per_update = scenario.ticks_per_filter_update();
-    let estimates = if ticks == 0 {
-        0
-    } else {
-        (ticks - 1) / per_update + 1
-    };
+/// The rate-bound outputs of a run of `ticks` plant ticks: a truth and a command every
+/// tick. (Estimates are not counted: an estimator may publish fewer than one per filter
+/// update; a slow one shows in the lags and the on-time rate.)
+pub fn deliveries(log: &FlightLog, ticks: u64) -> Vec<Delivery> {
     [
-        (ComponentId::SimPlant, topics::PLANT_TRUTH, ticks),
-        (
-            ComponentId::ThermalEstimator,
-            topics::THERMAL_ESTIMATE,
-            estimates,
-        ),
-        (
-            ComponentId::SoaringGuidance,
-            topics::GUIDANCE_COMMAND,
-            ticks,
-        ),
+        (ComponentId::SimPlant, topics::PLANT_TRUTH),
+        (ComponentId::SoaringGuidance, topics::GUIDANCE_COMMAND),
     ]
     .into_iter()
-    .map(|(component, topic, expected)| Delivery {
+    .map(|(component, topic)| Delivery {
         component,
         topic,
         recorded: log.topic_count(topic),
-        expected,
+        expected: ticks,
     })
     .collect()
 }

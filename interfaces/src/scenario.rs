@@ -111,8 +111,8 @@ pub struct ClockConfig {
     /// `updraft run --clock realtime` fails when fewer than this fraction of the
     /// plant's ticks started on time. Default 0.5.
     pub min_on_time_fraction: f64,
-    /// `updraft run` fails when a component recorded fewer than this fraction of the
-    /// messages its rate calls for (truths, estimates, commands). Default 0.9.
+    /// `updraft run` fails when fewer than this fraction of the ticks have a recorded
+    /// truth and command, or a component had its inputs for fewer. Default 0.9.
     pub min_delivered_fraction: f64,
 }
 
