@@ -24,6 +24,7 @@ mod model_cmd;
 mod process;
 mod progress;
 mod replay_cmd;
+mod run_checks;
 mod run_cmd;
 mod scenario_args;
 mod scenario_cmd;

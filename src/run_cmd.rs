@@ -162,6 +162,9 @@ struct Figures {
     /// Plant ack wall time per tick (realtime), for the latency.
     plant_wall_ns: Vec<u64>,
     latency_ns: Vec<f64>,
+    /// Per component (indexed like `ComponentId::ALL`, realtime): wall time from the
+    /// plant's start of a tick to the component's ack of it, ns.
+    lag_ns: [Vec<f64>; 6],
     truth: Option<PlantTruth>,
     estimate: Option<ThermalEstimate>,
 }
@@ -203,14 +206,20 @@ impl Observer {
                         f.plant_wall_ns[k] = ack.wall_time_ns;
                     }
                 }
-                ComponentId::ThermalEstimator
-                    if realtime && ack.published[Topic::ThermalEstimate] > 0 =>
-                {
+                c if realtime && ack.flags & ack_flags::FINAL == 0 => {
                     let k = ack.header.tick as usize;
                     if let Some(&p) = f.plant_wall_ns.get(k)
                         && p > 0
                     {
-                        f.latency_ns.push(ack.wall_time_ns.saturating_sub(p) as f64);
+                        let lag = ack.wall_time_ns.saturating_sub(p) as f64;
+                        if c == ComponentId::ThermalEstimator
+                            && ack.published[Topic::ThermalEstimate] > 0
+                        {
+                            f.latency_ns.push(lag);
+                        }
+                        if let Some(i) = ComponentId::ALL.iter().position(|x| *x == c) {
+                            f.lag_ns[i].push(lag);
+                        }
                     }
                 }
                 _ => {}
@@ -292,6 +301,41 @@ fn describe(status: &ExitStatus) -> String {
     }
 }
 
+/// Takes the bus for this launcher: an exclusive lock on a file named after it in the
+/// temp dir, held until the launcher exits (the kernel drops it with the process, so
+/// a killed run leaves nothing stale). A second start on the same bus fails here, at
+/// once, however close together the two start.
+fn lock_bus(bus: &str) -> CliResult<std::fs::File> {
+    let safe: String = bus
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let path = std::env::temp_dir().join(format!("updraft-bus-{safe}.lock"));
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| format!("cannot open the bus lock {}: {e}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => Err(format!(
+            "bus {bus:?} is in use by another run (it holds {}); pass --bus NAME",
+            path.display()
+        )
+        .into()),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(format!("cannot lock {}: {e}", path.display()).into())
+        }
+    }
+}
+
 /// Runs the bench; its exit status is one of [`EXIT_STATUS_HELP`].
 pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     // The children get the concrete scenario: a draw is resolved once, here, so every
@@ -310,6 +354,7 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     if args.cloud_hz != 0.0 {
         crate::process::estimator::cloud_period_ns(args.cloud_hz, scenario.clock.plant_hz)?;
     }
+    let _bus_lock = lock_bus(&args.bus)?;
     let (bus, cleaned) = Bus::open(&args.bus, updraft_runtime::LAUNCHER)?;
     if cleaned > 0 {
         eprintln!("removed {cleaned} dead node(s) of an earlier run");
@@ -469,9 +514,43 @@ fn supervise(
 
     // The summary comes from the file: what was recorded is what the run produced.
     let mut lost = 0;
+    let mut health = Vec::new();
+    let ticks_run = figures.last_tick.map_or(0, |k| k + 1);
+    // A run that did not reach its end says why, not "unknown".
+    let stopped_why = match exit {
+        Exit::Signal(s) => Some(format!("interrupted ({})", s.name())),
+        Exit::Orphaned => Some("interrupted (parent process gone)".to_string()),
+        Exit::Done | Exit::ShutdownRequested => failures.first().map(|f| format!("stopped: {f}")),
+    };
     match summarize_file(&args.out, scenario, figures.end_reason) {
-        Ok((summary, file_lost)) => {
+        Ok((mut summary, file_lost, log)) => {
             lost = file_lost;
+            if summary.end_reason.is_none() {
+                summary.end_reason = stopped_why;
+            }
+            if !log.is_complete() {
+                failures.push(format!(
+                    "flight log {}: not finished by the recorder; the summary is of what \
+                     could be read",
+                    args.out.display()
+                ));
+            }
+            health = crate::run_checks::health_lines(&crate::run_checks::last_health(&log));
+            if realtime {
+                health.extend(crate::run_checks::lag_lines(
+                    &crate::run_checks::median_lags(&figures.lag_ns),
+                ));
+            }
+            // Only a run that reached its end is held to its rates.
+            if figures.end_reason.is_some() && failures.is_empty() && interrupted.is_none() {
+                let on_time = realtime.then_some((figures.on_time, figures.ticks_seen));
+                let d = crate::run_checks::deliveries(&log, ticks_run);
+                let lags = crate::run_checks::median_lags(&figures.lag_ns);
+                let last = crate::run_checks::last_health(&log);
+                failures.extend(crate::run_checks::fell_behind(
+                    &d, on_time, &last, &lags, scenario,
+                ));
+            }
             let printed = if args.json {
                 out::println(serde_json::to_string_pretty(&summary)?)
             } else {
@@ -514,7 +593,6 @@ fn supervise(
         );
         // Every tick the plant ran counts: one whose ack this observer missed is
         // neither on time nor late above, so say so rather than let it vanish.
-        let ticks_run = figures.last_tick.map_or(0, |k| k + 1);
         if figures.ticks_seen != ticks_run {
             eprintln!(
                 "  note: the plant ran {ticks_run} ticks; {} of their acks were not seen",
@@ -528,6 +606,9 @@ fn supervise(
             ms(percentile_sorted(&latency, 99.0)),
             figures.latency_ns.len()
         );
+    }
+    for h in &health {
+        eprintln!("  health               {h}");
     }
     eprintln!("  flight log           {}", args.out.display());
     if lost > 0 {
@@ -550,17 +631,15 @@ fn supervise(
     })
 }
 
-/// Reads the recorded run back and summarises it with the pipeline's summary; returns
-/// it and the number of lost messages.
+/// Reads the recorded run back and summarises it with the pipeline's summary (streamed
+/// from the file, also when the recorder did not finish it: the caller checks
+/// [`FlightLog::is_complete`]); returns it, the number of lost messages and the log.
 pub fn summarize_file(
     path: &std::path::Path,
     scenario: &Scenario,
     end_reason: Option<u32>,
-) -> Result<(RunSummary, u64), String> {
+) -> Result<(RunSummary, u64, FlightLog), String> {
     let log = FlightLog::open(path).map_err(|e| e.to_string())?;
-    if !log.is_complete() {
-        return Err("the file is not complete (no summary section)".into());
-    }
     let mut summary = crate::log_cmd::stream_summary(&log, scenario, |_| {}).summary;
     summary.soaring = crate::log_cmd::soaring_of(&log, scenario);
     summary.end_reason = end_reason
@@ -568,5 +647,5 @@ pub fn summarize_file(
         .map(|e| e.name().to_string());
     let lost = log.losses().map(|r| r.total().lost).unwrap_or(0);
     summary.messages.lost = lost;
-    Ok((summary, lost))
+    Ok((summary, lost, log))
 }
