@@ -391,11 +391,11 @@ pub fn report_text(r: &ReplayReport) -> String {
             .filter(|p| p.turns.len() >= LOCK_TARGET_TURNS)
             .count()
     ));
-    s.push_str("\n| estimator | estimates | locked | predictive median / p90 (m) | persistence median / p90 (m) | ≥3-turn phases locked ≤ 45 s | median lock time (s) | reference median / p90 (m) | × real time |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("\n| estimator | estimates | locked | predictive median / p90 (m) | persistence median / p90 (m) | ≥3-turn phases locked ≤ 45 s (near ≤ 60 m) | median lock time (s) | median distance at lock (m) | reference median / p90 (m) | × real time |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for f in &r.filters {
         let sc = &f.score;
         s.push_str(&format!(
-            "| {} | {} | {} | {} / {} | {} / {} | {}/{} | {} | {} | {:.0} |\n",
+            "| {} | {} | {} | {} / {} | {} / {} | {}/{} ({}) | {} | {} | {} | {:.0} |\n",
             f.filter,
             f.estimates,
             f.locked_estimates,
@@ -405,7 +405,9 @@ pub fn report_text(r: &ReplayReport) -> String {
             opt(sc.persistence.p90_m, 1),
             sc.long_phases_locked_in_time,
             sc.long_phases,
+            sc.long_phases_near_locked_in_time,
             opt(sc.median_lock_time_s, 0),
+            opt(sc.median_lock_distance_m, 0),
             f.reference
                 .map(|d| format!("{} / {}", opt(d.median_m, 1), opt(d.p90_m, 1)))
                 .unwrap_or("–".into()),

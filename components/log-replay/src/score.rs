@@ -8,7 +8,9 @@
 //! the next turn's mid-time, is compared with that turn's centre; the **persistence
 //! baseline** (the last finished turn's centre, unmoved) with the same. Both over the
 //! same instants. **Time to lock**: from the phase's start to its first locked
-//! estimate (none: not locked).
+//! estimate (none: not locked); a lock carried over from before the phase may be far
+//! from it, so the distance at that lock is reported too, and the **time to a near
+//! lock**: to the first locked estimate within [`NEAR_LOCK_M`] of the turn in progress.
 //!
 //! **Reference CSV** (`utc_s,lat_deg,lon_deg,drift_north_mps,drift_east_mps`, one
 //! observed thermal position per row, UTC seconds of the flight's first day): every
@@ -28,6 +30,8 @@ pub const REFERENCE_WINDOW_S: f64 = 60.0;
 pub const LOCK_TARGET_S: f64 = 45.0;
 /// Turns from which a phase is held to [`LOCK_TARGET_S`].
 pub const LOCK_TARGET_TURNS: usize = 3;
+/// A lock counts as *near* within this distance of the turn in progress, m.
+pub const NEAR_LOCK_M: f64 = 60.0;
 
 /// Median and 90th percentile (nearest rank) of distances, m, and their count.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -58,6 +62,13 @@ pub struct PhaseScore {
     pub climb_mps: f64,
     /// From the phase's start to its first locked estimate, s.
     pub lock_time_s: Option<f64>,
+    /// That estimate's distance from the centre of the turn in progress (advected by
+    /// its drift to the turn's mid-time), m: a lock far from where the glider circles
+    /// is no lock on this thermal.
+    pub lock_distance_m: Option<f64>,
+    /// From the phase's start to its first locked estimate within [`NEAR_LOCK_M`] of
+    /// the turn in progress, s.
+    pub near_lock_time_s: Option<f64>,
     pub estimate: Distances,
     pub persistence: Distances,
 }
@@ -72,8 +83,12 @@ pub struct FlightScore {
     /// [`LOCK_TARGET_S`].
     pub long_phases: u64,
     pub long_phases_locked_in_time: u64,
+    /// Those with a lock within [`NEAR_LOCK_M`] within [`LOCK_TARGET_S`].
+    pub long_phases_near_locked_in_time: u64,
     /// Median time to lock over the phases that locked, s.
     pub median_lock_time_s: Option<f64>,
+    /// Median distance at the first lock over the phases that locked, m.
+    pub median_lock_distance_m: Option<f64>,
 }
 
 /// The estimate's predicted centre at `t_target`, north/east m.
@@ -102,10 +117,18 @@ pub fn score_flight(
         let lo = estimates.partition_point(|e| e.header.sim_time_s() < ph.start_s);
         let hi = estimates.partition_point(|e| e.header.sim_time_s() <= ph.end_s);
         let inside = &estimates[lo..hi];
-        let lock_time_s = inside
+        let near = |e: &ThermalEstimate| {
+            let t = e.header.sim_time_s();
+            let next = ph.turns.iter().find(|tu| tu.end_s > t)?;
+            Some(dist(advected(e, next.time_s), next.centre_ne_m))
+        };
+        let near_lock_time_s = inside
             .iter()
-            .find(|e| e.locked)
+            .find(|e| e.locked && near(e).is_some_and(|d| d <= NEAR_LOCK_M))
             .map(|e| e.header.sim_time_s() - ph.start_s);
+        let first_lock = inside.iter().find(|e| e.locked);
+        let lock_time_s = first_lock.map(|e| e.header.sim_time_s() - ph.start_s);
+        let lock_distance_m = first_lock.and_then(near);
         let (mut de, mut dp) = (Vec::new(), Vec::new());
         for e in inside {
             let t = e.header.sim_time_s();
@@ -127,6 +150,8 @@ pub fn score_flight(
             turns: ph.turns.len(),
             climb_mps: ph.climb_mps,
             lock_time_s,
+            lock_distance_m,
+            near_lock_time_s,
             estimate: Distances::of(&de),
             persistence: Distances::of(&dp),
         });
@@ -142,7 +167,16 @@ pub fn score_flight(
             .iter()
             .filter(|p| p.lock_time_s.is_some_and(|t| t <= LOCK_TARGET_S))
             .count() as u64,
+        long_phases_near_locked_in_time: long
+            .iter()
+            .filter(|p| p.near_lock_time_s.is_some_and(|t| t <= LOCK_TARGET_S))
+            .count() as u64,
         median_lock_time_s: stats::median(&locks),
+        median_lock_distance_m: stats::median(
+            &out.iter()
+                .filter_map(|p| p.lock_distance_m)
+                .collect::<Vec<_>>(),
+        ),
         estimate: Distances::of(&all_e),
         persistence: Distances::of(&all_p),
         phases: out,
