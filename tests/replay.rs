@@ -84,6 +84,43 @@ fn a_real_flight_replays_scores_and_exports_in_utc_and_lat_lon() {
         (lat - 53.7716).abs() < 0.01 && (lon - 20.4193).abs() < 0.01,
         "{lat} {lon}"
     );
+    // The flight's own turn centres as a reference CSV, read back as the reference:
+    // every estimate within 60 s of a turn centre is scored against it.
+    let csv = dir.join("turns.csv");
+    updraft(&[
+        "replay",
+        igc,
+        "--filters",
+        "centroid",
+        "--out",
+        out.to_str().unwrap(),
+        "--reference-out",
+        csv.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("utc_s,lat_deg,lon_deg,drift_north_mps,drift_east_mps\n"));
+    assert!(
+        text.lines().count() > 100,
+        "{} turns",
+        text.lines().count() - 1
+    );
+    let o = updraft(&[
+        "replay",
+        igc,
+        "--filters",
+        "centroid",
+        "--out",
+        out.to_str().unwrap(),
+        "--reference",
+        csv.to_str().unwrap(),
+        "--json",
+    ]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = &j["filters"][0]["reference"];
+    assert!(r["count"].as_u64().unwrap() > 500, "{r}");
+    let m = r["median_m"].as_f64().unwrap();
+    assert!(m > 5.0 && m < 200.0, "{r}");
+
     let plots = dir.join("plots");
     let p = updraft(&[
         "log",
