@@ -48,6 +48,9 @@ pub struct ComponentArgs {
     /// thermal-estimator: particle-cloud rate of a particle filter, Hz of sim time (0: none).
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_HZ)]
     pub cloud_hz: f64,
+    /// log-replay (required) and flight-recorder: the IGC flight replayed.
+    #[arg(long, value_name = "FILE.igc")]
+    pub replay: Option<PathBuf>,
     /// thermal-estimator: particles kept in the decimated cloud.
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_PARTICLES)]
     pub cloud_particles: usize,
@@ -65,6 +68,7 @@ pub fn run(args: ComponentArgs) -> CliResult<ExitCode> {
         out: args.out,
         cloud_hz: args.cloud_hz,
         cloud_particles: args.cloud_particles,
+        replay: args.replay,
     };
     Ok(match process::run(name, &cfg)? {
         Ending::Completed => ExitCode::SUCCESS,

@@ -215,7 +215,10 @@ mod tests {
         for c in ComponentId::value_variants() {
             assert_eq!(ComponentId::from_str(c.name(), false), Ok(*c));
         }
-        assert_eq!(ComponentId::value_variants().len(), ComponentId::ALL.len());
+        assert_eq!(
+            ComponentId::value_variants().len(),
+            ComponentId::PROCESSES.len()
+        );
     }
 
     #[test]

@@ -217,6 +217,25 @@ pub fn load_replay(
     Ok((flight, replay, geo))
 }
 
+/// The replay `updraft run --replay` runs (every process computes the same one: the
+/// file's own polar choice, pressure altitude, TAS and VAT when present).
+pub fn bench_replay(file: &Path, scenario: &Scenario) -> Result<Replay, Error> {
+    load_replay(file, "auto", Altitude::Auto, false, false, scenario).map(|(_, r, _)| r)
+}
+
+/// The georeference of [`bench_replay`].
+pub fn bench_geo(file: &Path, scenario: &Scenario) -> Result<GeoReference, Error> {
+    load_replay(file, "auto", Altitude::Auto, false, false, scenario).map(|(_, _, g)| g)
+}
+
+/// The K2 of `--k2 auto` (W): m g times the replay's netto noise per fix, or the
+/// scenario's without enough fixes.
+pub fn auto_k2_w(replay: &Replay, scenario: &Scenario) -> f64 {
+    replay.netto_noise_mps().map_or(scenario.filter.k2_w, |n| {
+        scenario.aircraft.mass_kg * updraft_interfaces::physics::G_MPS2 * n
+    })
+}
+
 /// The output path of `kind` when several filters run.
 fn out_path(out: &Path, kind: EstimatorKind, several: bool) -> PathBuf {
     if !several {
@@ -268,9 +287,7 @@ pub fn run(args: ReplayArgs) -> CliResult {
     let noise = replay.netto_noise_mps();
     let k2_w = match args.k2.as_str() {
         "scenario" => scenario.filter.k2_w,
-        "auto" => noise.map_or(scenario.filter.k2_w, |n| {
-            scenario.aircraft.mass_kg * updraft_interfaces::physics::G_MPS2 * n
-        }),
+        "auto" => auto_k2_w(&replay, &scenario),
         v => v
             .parse::<f64>()
             .ok()

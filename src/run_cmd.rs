@@ -80,6 +80,29 @@ pub struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Replay a logged flight (IGC) in place of sim-plant and sensor-bridge: one
+    /// log-replay process publishes its nav and air data fix by fix; every other
+    /// process is unchanged (lockstep only; the particle filters' K2 from the flight's
+    /// netto noise, as `updraft replay --k2 auto`; no estimator restarts; no particle
+    /// cloud: at one tick per fix, 1–9 s of sim time, it would come every tick).
+    #[arg(long, value_name = "FILE.igc")]
+    pub replay: Option<PathBuf>,
+}
+
+/// The processes of a run: the simulated bench, or the log replay in place of the
+/// plant and the sensor bridge.
+fn processes(replay: bool) -> Vec<ComponentId> {
+    if replay {
+        std::iter::once(ComponentId::LogReplay)
+            .chain(
+                ComponentId::ALL
+                    .into_iter()
+                    .filter(|c| !ComponentId::ROLES_OF_LOG_REPLAY.contains(c)),
+            )
+            .collect()
+    } else {
+        ComponentId::ALL.to_vec()
+    }
 }
 
 /// The children, killed and reaped on drop whatever happens.
@@ -220,12 +243,20 @@ fn spawn(id: ComponentId, args: &RunArgs, scenario_file: &std::path::Path) -> Cl
         .arg(args.clock.name())
         .stdin(Stdio::null())
         .stdout(Stdio::null());
+    if let (Some(igc), ComponentId::LogReplay | ComponentId::FlightRecorder) = (&args.replay, id) {
+        cmd.arg("--replay").arg(igc);
+    }
     match id {
         ComponentId::FlightRecorder => {
             cmd.arg("--out").arg(&args.out);
         }
         ComponentId::ThermalEstimator => {
-            cmd.arg("--cloud-hz").arg(args.cloud_hz.to_string());
+            let hz = if args.replay.is_some() {
+                0.0
+            } else {
+                args.cloud_hz
+            };
+            cmd.arg("--cloud-hz").arg(hz.to_string());
         }
         _ => {}
     }
@@ -245,8 +276,17 @@ fn describe(status: &ExitStatus) -> String {
 pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     // The children get the concrete scenario: a draw is resolved once, here, so every
     // process (and the recorder's metadata) has the same thermals.
-    let scenario = updraft_models::draw::resolve_draw(&args.scenario.load()?);
+    let mut scenario = updraft_models::draw::resolve_draw(&args.scenario.load()?);
     scenario.validate()?;
+    let mut replay_ticks = None;
+    if let Some(igc) = &args.replay {
+        if args.clock != ClockMode::Lockstep {
+            return Err("--replay runs in lockstep only (a log's fixes are not paced)".into());
+        }
+        let replay = crate::replay_cmd::bench_replay(igc, &scenario)?;
+        scenario.filter.k2_w = crate::replay_cmd::auto_k2_w(&replay, &scenario);
+        replay_ticks = Some(replay.ticks.len() as u64);
+    }
     if args.cloud_hz != 0.0 {
         crate::process::estimator::cloud_period_ns(args.cloud_hz, scenario.clock.plant_hz)?;
     }
@@ -278,7 +318,14 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     let scenario_file =
         std::env::temp_dir().join(format!("updraft-{}-{}.toml", args.bus, std::process::id()));
     std::fs::write(&scenario_file, scenario.to_toml())?;
-    let result = supervise(args, &scenario, &scenario_file, &bus, &mut obs);
+    let result = supervise(
+        args,
+        &scenario,
+        &scenario_file,
+        &bus,
+        &mut obs,
+        replay_ticks,
+    );
     let _ = std::fs::remove_file(&scenario_file);
     result
 }
@@ -289,16 +336,18 @@ fn supervise(
     scenario_file: &std::path::Path,
     bus: &Bus,
     obs: &mut Observer,
+    replay_ticks: Option<u64>,
 ) -> CliResult<ExitCode> {
     let realtime = args.clock == ClockMode::Realtime;
     let wake = bus.wake_listener(updraft_runtime::LAUNCHER)?;
     let mut children = Children { procs: Vec::new() };
-    for id in ComponentId::ALL {
+    let procs = processes(args.replay.is_some());
+    for &id in &procs {
         let child = spawn(id, args, scenario_file)?;
         eprintln!("updraft run: started {id} (pid {})", child.id());
         children.procs.push((id, child, None));
     }
-    let total_ticks = scenario.total_ticks() + 1;
+    let total_ticks = replay_ticks.unwrap_or(scenario.total_ticks() + 1);
     let mut progress = Progress::new(total_ticks);
     let mut figures = Figures::default();
     let mut failures: Vec<String> = Vec::new();
@@ -334,10 +383,7 @@ fn supervise(
                 if waiting.is_empty() {
                     connected_at = Some(Instant::now());
                     progress.start();
-                    eprintln!(
-                        "updraft run: all {} components connected",
-                        ComponentId::ALL.len()
-                    );
+                    eprintln!("updraft run: all {} components connected", procs.len());
                 } else if start.elapsed() > CONNECT_TIMEOUT && stopping_since.is_none() {
                     let names: Vec<&str> = waiting.iter().map(|c| c.name()).collect();
                     failures.push(format!(
@@ -422,7 +468,7 @@ fn supervise(
     eprintln!(
         "  bench                {} clock, {} processes, {sim_s:.1} s of sim in {wall_s:.2} s wall ({:.0}x real time)",
         args.clock,
-        ComponentId::ALL.len(),
+        procs.len(),
         sim_s / wall_s.max(1e-9)
     );
     if realtime && figures.ticks_seen > 0 {

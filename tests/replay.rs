@@ -167,3 +167,79 @@ fn bad_input_is_a_named_error() {
     assert!(err.contains("unknown polar `glider-x`"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The estimates of a log, as recorded, without the wall-clock field.
+fn estimates_of(log: &std::path::Path) -> Vec<serde_json::Value> {
+    let e = updraft(&[
+        "log",
+        "export",
+        log.to_str().unwrap(),
+        "--topic",
+        "thermal/estimate",
+        "--format",
+        "jsonl",
+    ]);
+    String::from_utf8(e.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let m = v["message"].as_object_mut().unwrap();
+            m.remove("update_time_us");
+            v["message"].take()
+        })
+        .collect()
+}
+
+#[test]
+fn the_bench_replays_a_flight_as_the_in_process_replay_does() {
+    let dir = std::env::temp_dir().join(format!("updraft-run-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let igc = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/igc/olsztyn.igc");
+    let bench = dir.join("bench.mcap");
+    let bus = format!("test-replay-{}", std::process::id());
+    updraft(&[
+        "run",
+        "--replay",
+        igc,
+        "--bus",
+        &bus,
+        "--out",
+        bench.to_str().unwrap(),
+    ]);
+    let inproc = dir.join("inproc.mcap");
+    updraft(&[
+        "replay",
+        igc,
+        "--filters",
+        "rapf",
+        "--restart",
+        "never",
+        "--out",
+        inproc.to_str().unwrap(),
+    ]);
+    // Message for message: the five processes in lockstep give the in-process replay's
+    // estimates (the wall-clock update time aside).
+    let (a, b) = (estimates_of(&bench), estimates_of(&inproc));
+    assert_eq!(a.len(), 2407);
+    assert!(
+        a == b,
+        "the bench's estimates differ from the in-process replay's"
+    );
+    // The bench's log is a replayed flight for the log tools too.
+    let s = updraft(&["log", "summary", bench.to_str().unwrap(), "--json"]);
+    let s: serde_json::Value = serde_json::from_slice(&s.stdout).unwrap();
+    assert_eq!(s["replay"]["circling_phases"], 28);
+    assert_eq!(s["messages"]["lost"], 0);
+    // Realtime is refused with the reason.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_updraft"))
+        .args([
+            "run", "--replay", igc, "--clock", "realtime", "--bus", &bus, "--out",
+        ])
+        .arg(dir.join("rt.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--replay runs in lockstep only"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -334,6 +334,8 @@ pub mod component_code {
     pub const THERMAL_ESTIMATOR: u32 = 3;
     pub const SOARING_GUIDANCE: u32 = 4;
     pub const FLIGHT_RECORDER: u32 = 5;
+    /// A logged flight replayed in place of the plant and the sensor bridge.
+    pub const LOG_REPLAY: u32 = 6;
 }
 
 /// A component's health, once per second of sim time.

@@ -20,6 +20,10 @@ pub enum ComponentId {
     ThermalEstimator,
     SoaringGuidance,
     FlightRecorder,
+    /// A logged flight (IGC) in place of the plant and the sensor bridge
+    /// (`updraft run --replay`): one process that takes both their roles in the
+    /// protocol ([`ComponentId::ROLES_OF_LOG_REPLAY`]), so the graph below is the same.
+    LogReplay,
 }
 
 impl ComponentId {
@@ -33,6 +37,21 @@ impl ComponentId {
         Self::FlightRecorder,
     ];
 
+    /// Every process `updraft component` can run: [`Self::ALL`] and the data sources
+    /// that stand in for some of them.
+    pub const PROCESSES: [ComponentId; 7] = [
+        Self::SimPlant,
+        Self::SensorBridge,
+        Self::EnergyEstimator,
+        Self::ThermalEstimator,
+        Self::SoaringGuidance,
+        Self::FlightRecorder,
+        Self::LogReplay,
+    ];
+
+    /// The components whose place the log replay takes (it acks as both).
+    pub const ROLES_OF_LOG_REPLAY: [ComponentId; 2] = [Self::SimPlant, Self::SensorBridge];
+
     /// Process name, as in `updraft component <name>` and in service names.
     pub fn name(self) -> &'static str {
         match self {
@@ -42,6 +61,7 @@ impl ComponentId {
             Self::ThermalEstimator => "thermal-estimator",
             Self::SoaringGuidance => "soaring-guidance",
             Self::FlightRecorder => "flight-recorder",
+            Self::LogReplay => "log-replay",
         }
     }
 
@@ -54,12 +74,13 @@ impl ComponentId {
             Self::ThermalEstimator => component_code::THERMAL_ESTIMATOR,
             Self::SoaringGuidance => component_code::SOARING_GUIDANCE,
             Self::FlightRecorder => component_code::FLIGHT_RECORDER,
+            Self::LogReplay => component_code::LOG_REPLAY,
         }
     }
 
     /// The component of a code.
     pub fn from_code(code: u32) -> Option<Self> {
-        Self::ALL.into_iter().find(|c| c.code() == code)
+        Self::PROCESSES.into_iter().find(|c| c.code() == code)
     }
 
     /// Components whose tick acknowledgements (and data) this one waits for before it
@@ -68,7 +89,7 @@ impl ComponentId {
     /// waits for everyone.
     pub fn upstream(self) -> &'static [ComponentId] {
         match self {
-            Self::SimPlant => &[],
+            Self::SimPlant | Self::LogReplay => &[],
             Self::SensorBridge => &[Self::SimPlant],
             Self::EnergyEstimator => &[Self::SensorBridge],
             Self::ThermalEstimator => &[Self::SensorBridge, Self::EnergyEstimator],
@@ -119,11 +140,11 @@ impl fmt::Display for ComponentId {
 impl FromStr for ComponentId {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL
+        Self::PROCESSES
             .into_iter()
             .find(|c| c.name() == s)
             .ok_or_else(|| {
-                let names: Vec<&str> = Self::ALL.iter().map(|c| c.name()).collect();
+                let names: Vec<&str> = Self::PROCESSES.iter().map(|c| c.name()).collect();
                 format!(
                     "unknown component {s:?}: expected one of {}",
                     names.join(", ")
@@ -138,7 +159,7 @@ mod tests {
 
     #[test]
     fn names_and_codes_round_trip() {
-        for c in ComponentId::ALL {
+        for c in ComponentId::PROCESSES {
             assert_eq!(c.name().parse::<ComponentId>().unwrap(), c);
             assert_eq!(ComponentId::from_code(c.code()), Some(c));
         }

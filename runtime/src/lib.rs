@@ -77,11 +77,11 @@ impl std::str::FromStr for ClockMode {
 }
 
 /// Component names as command-line values (`updraft component <name>`): the values
-/// are [`ComponentId::ALL`] by [`ComponentId::name`], so the list is never copied.
+/// are [`ComponentId::PROCESSES`] by [`ComponentId::name`], so the list is never copied.
 #[cfg(feature = "clap")]
 impl clap::ValueEnum for ComponentId {
     fn value_variants<'a>() -> &'a [Self] {
-        &Self::ALL
+        &Self::PROCESSES
     }
 
     fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {

@@ -30,7 +30,7 @@ use crate::component::ComponentId;
 /// handlers.
 pub fn fifo_priority(c: ComponentId) -> i32 {
     match c {
-        ComponentId::SimPlant => 40,
+        ComponentId::SimPlant | ComponentId::LogReplay => 40,
         ComponentId::SensorBridge
         | ComponentId::EnergyEstimator
         | ComponentId::ThermalEstimator

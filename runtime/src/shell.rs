@@ -31,6 +31,8 @@ pub struct ProcessConfig {
     pub cloud_hz: f64,
     /// Particles kept in the decimated cloud.
     pub cloud_particles: usize,
+    /// log-replay and flight-recorder: the IGC file replayed (`updraft run --replay`).
+    pub replay: Option<PathBuf>,
 }
 
 /// How a process ended, for its exit status.

@@ -5,7 +5,7 @@
 //! publishes) and how a tick's messages become its core's input. Every process but the
 //! plant runs the shell's [`updraft_runtime::shell::run_stage`] loop; the plant
 //! ([`plant`]) owns the clock: lockstep (the latency barrier) or realtime (wall-clock
-//! pacing).
+//! pacing); the log replay is the plant's clock with a logged flight for its world.
 
 pub mod energy;
 pub mod estimator;
@@ -30,5 +30,6 @@ pub fn run(id: ComponentId, cfg: &ProcessConfig) -> Result<Ending, RuntimeError>
         ComponentId::ThermalEstimator => estimator::run(cfg),
         ComponentId::SoaringGuidance => guidance::run(cfg),
         ComponentId::FlightRecorder => recorder::run(cfg),
+        ComponentId::LogReplay => plant::run_replay(cfg),
     }
 }

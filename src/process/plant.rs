@@ -12,13 +12,21 @@
 //! At the end (duration reached, ground contact or region left: the plant core says
 //! which), the plant waits until everyone has handled the last tick, then publishes
 //! its final ack (flag `FINAL`, with the end reason) and wakes everyone to exit.
+//!
+//! **Log replay** (`updraft component log-replay --replay FILE.igc`, what `updraft run
+//! --replay` starts in place of sim-plant and sensor-bridge): the same clock, with a
+//! logged flight for its world: tick k publishes the replay's `NavState` and `AirData`
+//! of fix k (`updraft_log_replay::replay`) and acknowledges the tick both as the plant
+//! (no truth) and as the sensor bridge, so every other process runs unchanged. The
+//! guidance commands are taken (the protocol is kept) and not used: the pilot flew.
+//! The run ends after the last fix (`duration-reached`). Lockstep only.
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use updraft_interfaces::{
-    Component, GuidanceCommand, Health, PlantTruth, RunEnd, Scenario, TickAck, Topic, TopicCounts,
-    ack_flags,
+    AirData, Component, GuidanceCommand, Health, NavState, PlantTruth, RunEnd, Scenario, TickAck,
+    Topic, TopicCounts, ack_flags,
 };
 use updraft_runtime::health::{Counters, HealthReporter, state};
 use updraft_runtime::lockstep::RECORDER_WAKE_EVERY_TICKS;
@@ -43,9 +51,25 @@ pub const PRECISE_WAIT: Duration = Duration::from_millis(8);
 /// Realtime: how long the plant waits after its last tick for the others to finish.
 pub const REALTIME_DRAIN_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// What the clock drives: the simulated plant, or a logged flight.
+enum World {
+    Sim(Box<Plant>),
+    Replay(Box<ReplayWorld>),
+}
+
+/// A logged flight's ticks and the sensor bridge's ports it publishes on.
+struct ReplayWorld {
+    ticks: Vec<updraft_log_replay::replay::ReplayTick>,
+    nav_out: Out<NavState>,
+    air_out: Out<AirData>,
+    sensor_ack: updraft_runtime::AckOut,
+}
+
 struct PlantShell {
+    /// The process's name in messages.
+    name: &'static str,
     clock: ClockMode,
-    core: Plant,
+    world: World,
     /// The scenario, for the clock rules (`command_tick_for`).
     scenario: Scenario,
     plant_hz: f64,
@@ -137,35 +161,60 @@ impl PlantShell {
     fn tick(&mut self, lateness_ns: u64, on_time: bool) -> Result<(), RuntimeError> {
         let k = self.next;
         let command = self.command_for(k)?;
-        let truth = match self.core.step(command.as_ref()) {
-            Ok(t) => t,
-            Err(r) => {
-                // Only possible if the previous tick did not notice the end.
-                self.end = Some(r.code());
-                return Ok(());
+        let mut published = TopicCounts::default();
+        let sim_time_ns = match &mut self.world {
+            World::Sim(core) => {
+                let truth = match core.step(command.as_ref()) {
+                    Ok(t) => t,
+                    Err(r) => {
+                        // Only possible if the previous tick did not notice the end.
+                        self.end = Some(r.code());
+                        return Ok(());
+                    }
+                };
+                self.truth_out.send(&truth, &mut published)?;
+                self.counters.rejected_inputs = core.rejected_commands();
+                truth.header.sim_time_ns
+            }
+            World::Replay(r) => {
+                let Some(t) = r.ticks.get(k as usize) else {
+                    self.end = Some(RunEnd::DurationReached.code());
+                    return Ok(());
+                };
+                // The sensor bridge's part: its data, then its ack.
+                let mut sensed = TopicCounts::default();
+                r.nav_out.send(&t.nav, &mut sensed)?;
+                r.air_out.send(&t.air, &mut sensed)?;
+                let ns = t.nav.header.sim_time_ns;
+                r.sensor_ack
+                    .send_with(k, ns, sensed, 0, lateness_ns, u32::from(on_time))?;
+                self.barrier.acknowledge(ComponentId::SensorBridge, k);
+                ns
             }
         };
-        let mut published = TopicCounts::default();
-        self.truth_out.send(&truth, &mut published)?;
         self.counters.ticks_handled += 1;
-        self.counters.rejected_inputs = self.core.rejected_commands();
         if self.health.due(k) {
             let h = self
                 .health
-                .report(k, truth.header.sim_time_ns, state::RUNNING, &self.counters);
+                .report(k, sim_time_ns, state::RUNNING, &self.counters);
             self.health_out.send(&h, &mut published)?;
         }
         self.ack_out.send_with(
             k,
-            truth.header.sim_time_ns,
+            sim_time_ns,
             published,
             0,
             lateness_ns,
             u32::from(on_time),
         )?;
-        self.last_sim_ns = truth.header.sim_time_ns;
+        self.last_sim_ns = sim_time_ns;
         self.next += 1;
-        self.end = self.core.ended().map(RunEnd::code);
+        self.end = match &self.world {
+            World::Sim(core) => core.ended().map(RunEnd::code),
+            World::Replay(r) => {
+                (self.next >= r.ticks.len() as u64).then(|| RunEnd::DurationReached.code())
+            }
+        };
         if self.next.is_multiple_of(RECORDER_WAKE_EVERY_TICKS) {
             self.recorder.notify(wake_id::DATA)?;
         }
@@ -173,6 +222,19 @@ impl PlantShell {
     }
 
     fn finish(&mut self, reason: u32) -> Result<(), RuntimeError> {
+        if let World::Replay(r) = &mut self.world {
+            // The sensor bridge's stream ends with the run too.
+            r.sensor_ack.send_ack(TickAck {
+                header: updraft_interfaces::Header {
+                    sim_time_ns: self.last_sim_ns,
+                    tick: self.next,
+                    seq: 0,
+                },
+                flags: ack_flags::FINAL,
+                end_reason: reason,
+                ..Default::default()
+            })?;
+        }
         self.ack_out.send_ack(TickAck {
             header: updraft_interfaces::Header {
                 sim_time_ns: self.last_sim_ns,
@@ -289,7 +351,7 @@ impl PlantShell {
             if !missing.is_empty() {
                 if wakeup == Wakeup::Start {
                     let names: Vec<&str> = missing.iter().map(|c| c.name()).collect();
-                    eprintln!("sim-plant: waiting for {}", names.join(", "));
+                    eprintln!("{}: waiting for {}", self.name, names.join(", "));
                 }
                 return Ok(Flow::Wait);
             }
@@ -303,20 +365,73 @@ impl PlantShell {
 }
 
 pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
+    let core = Plant::from_scenario(&cfg.scenario)
+        .map_err(|e| RuntimeError::Config(format!("cannot build the plant: {e}")))?;
+    run_world(cfg, |_| Ok(World::Sim(Box::new(core))), "sim-plant")
+}
+
+/// The log-replay process: the plant's clock over a logged flight (see the module docs).
+pub fn run_replay(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
+    let file = cfg
+        .replay
+        .as_ref()
+        .ok_or_else(|| RuntimeError::Config("log-replay needs --replay FILE.igc".into()))?;
+    if cfg.clock != ClockMode::Lockstep {
+        return Err(RuntimeError::Config(
+            "log-replay runs in lockstep only (a log's fixes are not paced to a clock)".into(),
+        ));
+    }
+    let replay = crate::replay_cmd::bench_replay(file, &cfg.scenario)
+        .map_err(|e| RuntimeError::Config(e.to_string()))?;
+    let ticks = replay.ticks;
+    run_world(
+        cfg,
+        move |bus| {
+            Ok(World::Replay(Box::new(ReplayWorld {
+                ticks,
+                nav_out: bus.publisher(Topic::NavState)?,
+                air_out: bus.publisher(Topic::AirData)?,
+                sensor_ack: bus.ack_publisher(ComponentId::SensorBridge)?,
+            })))
+        },
+        "log-replay",
+    )
+}
+
+fn run_world(
+    cfg: &ProcessConfig,
+    world: impl FnOnce(&updraft_runtime::Bus) -> Result<World, RuntimeError>,
+    name: &'static str,
+) -> Result<Ending, RuntimeError> {
+    // In the protocol the log replay is the plant (and the sensor bridge).
     let me = ComponentId::SimPlant;
     let s = &cfg.scenario;
-    let core = Plant::from_scenario(s)
-        .map_err(|e| RuntimeError::Config(format!("cannot build the plant: {e}")))?;
     let bus = open_bus(me, cfg)?;
-    let others: Vec<ComponentId> = ComponentId::ALL.into_iter().filter(|c| *c != me).collect();
+    let world = world(&bus)?;
+    let replaying = matches!(world, World::Replay(_));
+    let others: Vec<ComponentId> = ComponentId::ALL
+        .into_iter()
+        .filter(|c| *c != me && !(replaying && *c == ComponentId::SensorBridge))
+        .collect();
+    let health_id = if replaying {
+        ComponentId::LogReplay
+    } else {
+        me
+    };
+    let downstream = if replaying {
+        ComponentId::SensorBridge.downstream()
+    } else {
+        me.downstream()
+    };
     let mut shell = PlantShell {
+        name,
         clock: cfg.clock,
-        core,
+        world,
         scenario: s.clone(),
         plant_hz: s.clock.plant_hz,
         truth_out: bus.publisher(Topic::PlantTruth)?,
         health_out: bus.publisher(Topic::Health)?,
-        health: HealthReporter::new(me, s),
+        health: HealthReporter::new(health_id, s),
         counters: Counters::default(),
         command_in: bus.subscriber(Topic::GuidanceCommand)?,
         acks: others
@@ -325,8 +440,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
             .collect::<Result<Vec<_>, _>>()?,
         barrier: Barrier::new(s.command_latency_ticks()),
         pending: VecDeque::new(),
-        downstream: me
-            .downstream()
+        downstream: downstream
             .iter()
             .map(|c| bus.waker(c.name()))
             .collect::<Result<Vec<_>, _>>()?,

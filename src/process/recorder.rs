@@ -200,6 +200,15 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         },
     )
     .map_err(werr)?;
+    let mut writer = writer;
+    if let Some(igc) = &cfg.replay {
+        // A replayed flight: its georeference, for UTC and latitude/longitude.
+        let geo = crate::replay_cmd::bench_geo(igc, s)
+            .map_err(|e| RuntimeError::Config(e.to_string()))?;
+        writer
+            .write_metadata(updraft_log_replay::run::METADATA_REPLAY, geo.to_metadata())
+            .map_err(werr)?;
+    }
     let shell = Shell::open::<Recorder>(cfg)?;
     let b = &shell.bus;
     let mut rec = Recorder {

@@ -73,7 +73,8 @@ impl GeoReference {
         self.utc_start_s + t_s
     }
 
-    fn to_metadata(&self) -> BTreeMap<String, String> {
+    /// The [`METADATA_REPLAY`] record's keys and values.
+    pub fn to_metadata(&self) -> BTreeMap<String, String> {
         let mut m = BTreeMap::new();
         m.insert(
             "origin_lat_deg".into(),
