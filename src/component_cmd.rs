@@ -45,6 +45,9 @@ pub struct ComponentArgs {
     /// flight-recorder: the MCAP file to write.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// flight-recorder: replace an existing --out file (never writes through a symlink).
+    #[arg(long)]
+    pub force: bool,
     /// thermal-estimator: particle-cloud rate of a particle filter, Hz of sim time (0: none).
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_HZ)]
     pub cloud_hz: f64,
@@ -54,6 +57,12 @@ pub struct ComponentArgs {
     /// thermal-estimator: particles kept in the decimated cloud.
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_PARTICLES)]
     pub cloud_particles: usize,
+    #[command(flatten)]
+    pub mavlink: crate::mavlink_args::MavlinkArgs,
+    /// mavlink-bridge: the autopilot is sim-plant's simulated one (the plant keeps the
+    /// clock; `updraft run --mavlink-loopback`).
+    #[arg(long)]
+    pub mavlink_loopback: bool,
 }
 
 /// Runs the component; its exit status is one of [`EXIT_STATUS_HELP`].
@@ -66,8 +75,10 @@ pub fn run(args: ComponentArgs) -> CliResult<ExitCode> {
         scenario: updraft_models::draw::resolve_draw(&args.scenario.load()?),
         clock: args.clock,
         out: args.out,
+        force: args.force,
         cloud_hz: args.cloud_hz,
         cloud_particles: args.cloud_particles,
+        mavlink: args.mavlink.options(args.mavlink_loopback),
         replay: args.replay,
     };
     Ok(match process::run(name, &cfg)? {

@@ -19,6 +19,7 @@ mod bench_cmd;
 mod campaign_cmd;
 mod component_cmd;
 mod log_cmd;
+mod mavlink_args;
 mod model_cmd;
 mod process;
 mod progress;
@@ -111,6 +112,8 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once per process: the size of the largest variant does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Run the multi-process bench: every component its own process over iceoryx2,

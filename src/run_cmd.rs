@@ -23,11 +23,8 @@ use crate::{CliResult, out};
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::scoring::localization_error_m;
 use updraft_interfaces::stats::{percentile_sorted, sorted_finite};
-use updraft_interfaces::{
-    AirData, EnergyRate, GuidanceCommand, NavState, PlantTruth, Scenario, ThermalEstimate, Topic,
-    ack_flags,
-};
-use updraft_pipeline::{RunEnd, RunRecord, RunSummary};
+use updraft_interfaces::{PlantTruth, Scenario, ThermalEstimate, Topic, ack_flags};
+use updraft_pipeline::{RunEnd, RunSummary};
 use updraft_runtime::bus::ack_streams;
 use updraft_runtime::{
     AckIn, Bus, ClockMode, ComponentId, EventLoop, Exit, Flow, In, Signal, Waker, wake_id,
@@ -68,9 +65,13 @@ pub struct RunArgs {
     /// realtime the plant paces ticks to the wall clock.
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     pub clock: ClockMode,
-    /// The MCAP flight log to write.
+    /// The MCAP flight log to write (created new: an existing file is kept unless
+    /// --force; checked before any process starts).
     #[arg(long, default_value = "updraft.mcap")]
     pub out: PathBuf,
+    /// Replace an existing --out file (a symlink there is replaced, never followed).
+    #[arg(long)]
+    pub force: bool,
     /// Bus name (services `updraft/<bus>/...`): give concurrent runs different ones.
     #[arg(long, default_value = updraft_interfaces::DEFAULT_BUS)]
     pub bus: String,
@@ -80,28 +81,49 @@ pub struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub mavlink: crate::mavlink_args::MavlinkArgs,
+    /// The whole bench with the MAVLink path in the loop: sim-plant speaks MAVLink as
+    /// a simulated autopilot over a local UDP pair to the mavlink-bridge, which takes
+    /// sensor-bridge's place.
+    #[arg(long, conflicts_with = "mavlink")]
+    pub mavlink_loopback: bool,
     /// Replay a logged flight (IGC) in place of sim-plant and sensor-bridge: one
     /// log-replay process publishes its nav and air data fix by fix; every other
     /// process is unchanged (lockstep only; the particle filters' K2 from the flight's
     /// netto noise, as `updraft replay --k2 auto`; no estimator restarts; no particle
     /// cloud: at one tick per fix, 1–9 s of sim time, it would come every tick).
-    #[arg(long, value_name = "FILE.igc")]
+    #[arg(long, value_name = "FILE.igc", conflicts_with_all = ["mavlink", "mavlink_loopback"])]
     pub replay: Option<PathBuf>,
 }
 
-/// The processes of a run: the simulated bench, or the log replay in place of the
-/// plant and the sensor bridge.
-fn processes(replay: bool) -> Vec<ComponentId> {
-    if replay {
-        std::iter::once(ComponentId::LogReplay)
-            .chain(
-                ComponentId::ALL
-                    .into_iter()
-                    .filter(|c| !ComponentId::ROLES_OF_LOG_REPLAY.contains(c)),
-            )
-            .collect()
-    } else {
-        ComponentId::ALL.to_vec()
+impl RunArgs {
+    /// The processes this run starts: the bench, or with MAVLink the bridge in place
+    /// of sensor-bridge (loopback) or of sim-plant and sensor-bridge (live), or with
+    /// `--replay` the log replay in place of sim-plant and sensor-bridge.
+    pub fn processes(&self) -> Vec<ComponentId> {
+        if self.replay.is_some() {
+            return std::iter::once(ComponentId::LogReplay)
+                .chain(
+                    ComponentId::ALL
+                        .into_iter()
+                        .filter(|c| !ComponentId::ROLES_OF_LOG_REPLAY.contains(c)),
+                )
+                .collect();
+        }
+        let live = self.mavlink.mavlink.is_some();
+        let mut v: Vec<ComponentId> = ComponentId::ALL
+            .into_iter()
+            .filter(|c| match c {
+                ComponentId::SensorBridge => !live && !self.mavlink_loopback,
+                ComponentId::SimPlant => !live,
+                _ => true,
+            })
+            .collect();
+        if live || self.mavlink_loopback {
+            v.insert(usize::from(!live), ComponentId::MavlinkBridge);
+        }
+        v
     }
 }
 
@@ -230,7 +252,12 @@ impl Observer {
     }
 }
 
-fn spawn(id: ComponentId, args: &RunArgs, scenario_file: &std::path::Path) -> CliResult<Child> {
+fn spawn(
+    id: ComponentId,
+    args: &RunArgs,
+    scenario_file: &std::path::Path,
+    loopback_port: Option<u16>,
+) -> CliResult<Child> {
     let exe = std::env::current_exe()?;
     let mut cmd = Command::new(exe);
     cmd.arg("component")
@@ -248,7 +275,9 @@ fn spawn(id: ComponentId, args: &RunArgs, scenario_file: &std::path::Path) -> Cl
     }
     match id {
         ComponentId::FlightRecorder => {
-            cmd.arg("--out").arg(&args.out);
+            // The launcher created the file (new) before starting anyone; the recorder
+            // replaces that empty file.
+            cmd.arg("--out").arg(&args.out).arg("--force");
         }
         ComponentId::ThermalEstimator => {
             let hz = if args.replay.is_some() {
@@ -257,6 +286,22 @@ fn spawn(id: ComponentId, args: &RunArgs, scenario_file: &std::path::Path) -> Cl
                 args.cloud_hz
             };
             cmd.arg("--cloud-hz").arg(hz.to_string());
+        }
+        ComponentId::MavlinkBridge => {
+            match (&args.mavlink.mavlink, loopback_port) {
+                (Some(a), _) => cmd.arg("--mavlink").arg(a.to_string()),
+                (None, Some(p)) => cmd
+                    .arg("--mavlink")
+                    .arg(format!("udpin:127.0.0.1:{p}"))
+                    .arg("--mavlink-loopback"),
+                (None, None) => return Err("the mavlink-bridge needs an address".into()),
+            };
+            cmd.args(args.mavlink.child_flags());
+        }
+        ComponentId::SimPlant => {
+            if let Some(p) = loopback_port {
+                cmd.arg("--mavlink").arg(format!("udpout:127.0.0.1:{p}"));
+            }
         }
         _ => {}
     }
@@ -287,6 +332,15 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
         scenario.filter.k2_w = crate::replay_cmd::auto_k2_w(&replay, &scenario);
         replay_ticks = Some(replay.ticks.len() as u64);
     }
+    if args.mavlink.mavlink.is_some()
+        && scenario.guidance.target == updraft_interfaces::GuidanceTarget::Truth
+    {
+        eprintln!(
+            "note: with a live autopilot there is no true thermal: guidance.target = truth \
+             centres the passes on the aircraft (set guidance.target = \"estimate\"), and \
+             the summary's errors against the truth are empty"
+        );
+    }
     if args.cloud_hz != 0.0 {
         crate::process::estimator::cloud_period_ns(args.cloud_hz, scenario.clock.plant_hz)?;
     }
@@ -315,6 +369,10 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
         )
         .into());
     }
+    // The output is checked, and created new, before any process starts.
+    drop(updraft_interfaces::files::create_new(
+        &args.out, args.force,
+    )?);
     let scenario_file =
         std::env::temp_dir().join(format!("updraft-{}-{}.toml", args.bus, std::process::id()));
     std::fs::write(&scenario_file, scenario.to_toml())?;
@@ -341,9 +399,16 @@ fn supervise(
     let realtime = args.clock == ClockMode::Realtime;
     let wake = bus.wake_listener(updraft_runtime::LAUNCHER)?;
     let mut children = Children { procs: Vec::new() };
-    let procs = processes(args.replay.is_some());
-    for &id in &procs {
-        let child = spawn(id, args, scenario_file)?;
+    let processes = args.processes();
+    // The loopback's UDP port: a free one, taken from the system.
+    let loopback_port = if args.mavlink_loopback {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0")?;
+        Some(s.local_addr()?.port())
+    } else {
+        None
+    };
+    for id in processes.iter().copied() {
+        let child = spawn(id, args, scenario_file, loopback_port)?;
         eprintln!("updraft run: started {id} (pid {})", child.id());
         children.procs.push((id, child, None));
     }
@@ -383,7 +448,7 @@ fn supervise(
                 if waiting.is_empty() {
                     connected_at = Some(Instant::now());
                     progress.start();
-                    eprintln!("updraft run: all {} components connected", procs.len());
+                    eprintln!("updraft run: all {} components connected", processes.len());
                 } else if start.elapsed() > CONNECT_TIMEOUT && stopping_since.is_none() {
                     let names: Vec<&str> = waiting.iter().map(|c| c.name()).collect();
                     failures.push(format!(
@@ -468,7 +533,7 @@ fn supervise(
     eprintln!(
         "  bench                {} clock, {} processes, {sim_s:.1} s of sim in {wall_s:.2} s wall ({:.0}x real time)",
         args.clock,
-        procs.len(),
+        processes.len(),
         sim_s / wall_s.max(1e-9)
     );
     if realtime && figures.ticks_seen > 0 {
@@ -538,18 +603,11 @@ pub fn summarize_file(
     if !log.is_complete() {
         return Err("the file is not complete (no summary section)".into());
     }
-    let record = RunRecord {
-        truths: log.read_all::<PlantTruth>().messages,
-        navs: log.read_all::<NavState>().messages,
-        airs: log.read_all::<AirData>().messages,
-        energies: log.read_all::<EnergyRate>().messages,
-        estimates: log.read_all::<ThermalEstimate>().messages,
-        commands: log.read_all::<GuidanceCommand>().messages,
-        end: end_reason.and_then(RunEnd::from_code),
-    };
-    let mut summary = record.summary(scenario);
+    let mut summary = crate::log_cmd::stream_summary(&log, scenario, |_| {}).summary;
+    summary.end_reason = end_reason
+        .and_then(RunEnd::from_code)
+        .map(|e| e.name().to_string());
     let lost = log.losses().map(|r| r.total().lost).unwrap_or(0);
-    summary.messages.recorded = log.message_count();
     summary.messages.lost = lost;
     Ok((summary, lost))
 }

@@ -24,6 +24,10 @@ pub enum ComponentId {
     /// (`updraft run --replay`): one process that takes both their roles in the
     /// protocol ([`ComponentId::ROLES_OF_LOG_REPLAY`]), so the graph below is the same.
     LogReplay,
+    /// Companion-computer mode: stands in for sensor-bridge (and for sim-plant with a
+    /// live autopilot) on the bus, fed over MAVLink. Not one of [`Self::ALL`], the
+    /// bench's graph: it publishes the acks of the roles it takes.
+    MavlinkBridge,
 }
 
 impl ComponentId {
@@ -37,9 +41,8 @@ impl ComponentId {
         Self::FlightRecorder,
     ];
 
-    /// Every process `updraft component` can run: [`Self::ALL`] and the data sources
-    /// that stand in for some of them.
-    pub const PROCESSES: [ComponentId; 7] = [
+    /// Every process `updraft component` can run: the graph's and the stand-ins.
+    pub const PROCESSES: [ComponentId; 8] = [
         Self::SimPlant,
         Self::SensorBridge,
         Self::EnergyEstimator,
@@ -47,6 +50,7 @@ impl ComponentId {
         Self::SoaringGuidance,
         Self::FlightRecorder,
         Self::LogReplay,
+        Self::MavlinkBridge,
     ];
 
     /// The components whose place the log replay takes (it acks as both).
@@ -62,6 +66,7 @@ impl ComponentId {
             Self::SoaringGuidance => "soaring-guidance",
             Self::FlightRecorder => "flight-recorder",
             Self::LogReplay => "log-replay",
+            Self::MavlinkBridge => "mavlink-bridge",
         }
     }
 
@@ -75,6 +80,7 @@ impl ComponentId {
             Self::SoaringGuidance => component_code::SOARING_GUIDANCE,
             Self::FlightRecorder => component_code::FLIGHT_RECORDER,
             Self::LogReplay => component_code::LOG_REPLAY,
+            Self::MavlinkBridge => component_code::MAVLINK_BRIDGE,
         }
     }
 
@@ -89,7 +95,7 @@ impl ComponentId {
     /// waits for everyone.
     pub fn upstream(self) -> &'static [ComponentId] {
         match self {
-            Self::SimPlant | Self::LogReplay => &[],
+            Self::SimPlant | Self::MavlinkBridge | Self::LogReplay => &[],
             Self::SensorBridge => &[Self::SimPlant],
             Self::EnergyEstimator => &[Self::SensorBridge],
             Self::ThermalEstimator => &[Self::SensorBridge, Self::EnergyEstimator],

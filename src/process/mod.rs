@@ -10,6 +10,7 @@
 pub mod energy;
 pub mod estimator;
 pub mod guidance;
+pub mod mavlink;
 pub mod plant;
 pub mod recorder;
 pub mod sensor;
@@ -31,5 +32,6 @@ pub fn run(id: ComponentId, cfg: &ProcessConfig) -> Result<Ending, RuntimeError>
         ComponentId::SoaringGuidance => guidance::run(cfg),
         ComponentId::FlightRecorder => recorder::run(cfg),
         ComponentId::LogReplay => plant::run_replay(cfg),
+        ComponentId::MavlinkBridge => mavlink::run(cfg),
     }
 }

@@ -37,6 +37,7 @@ use updraft_runtime::{
 };
 use updraft_sim_plant::Plant;
 
+use crate::process::mavlink::AutopilotLink;
 use updraft_runtime::shell::{Ending, ProcessConfig, open_bus};
 
 /// Realtime: a tick is on time if it started less than this late.
@@ -98,6 +99,8 @@ struct PlantShell {
     recorder_poked_for: Option<u64>,
     /// Realtime: the tick deadlines' redundant wake-up.
     timer: Option<TickTimer>,
+    /// Loopback: the simulated autopilot that sends each tick over MAVLink.
+    autopilot: Option<AutopilotLink>,
 }
 
 impl PlantShell {
@@ -162,7 +165,7 @@ impl PlantShell {
         let k = self.next;
         let command = self.command_for(k)?;
         let mut published = TopicCounts::default();
-        let sim_time_ns = match &mut self.world {
+        let (sim_time_ns, truth) = match &mut self.world {
             World::Sim(core) => {
                 let truth = match core.step(command.as_ref()) {
                     Ok(t) => t,
@@ -174,7 +177,7 @@ impl PlantShell {
                 };
                 self.truth_out.send(&truth, &mut published)?;
                 self.counters.rejected_inputs = core.rejected_commands();
-                truth.header.sim_time_ns
+                (truth.header.sim_time_ns, Some(truth))
             }
             World::Replay(r) => {
                 let Some(t) = r.ticks.get(k as usize) else {
@@ -189,7 +192,7 @@ impl PlantShell {
                 r.sensor_ack
                     .send_with(k, ns, sensed, 0, lateness_ns, u32::from(on_time))?;
                 self.barrier.acknowledge(ComponentId::SensorBridge, k);
-                ns
+                (ns, None)
             }
         };
         self.counters.ticks_handled += 1;
@@ -207,6 +210,10 @@ impl PlantShell {
             lateness_ns,
             u32::from(on_time),
         )?;
+        // After the ack: the bridge handles the tick once both are in.
+        if let (Some(a), Some(truth)) = (&mut self.autopilot, &truth) {
+            a.tick(truth);
+        }
         self.last_sim_ns = sim_time_ns;
         self.next += 1;
         self.end = match &self.world {
@@ -458,6 +465,10 @@ fn run_world(
         last_sim_ns: 0,
         recorder_poked_for: None,
         timer: None,
+        autopilot: match &cfg.mavlink.address {
+            Some(a) => Some(AutopilotLink::open(a, s)?),
+            None => None,
+        },
     };
     let wake = bus.wake_listener(me.name())?;
     if cfg.clock == ClockMode::Realtime {
@@ -478,7 +489,11 @@ fn run_world(
     bus.waker(updraft_runtime::LAUNCHER)?
         .notify(wake_id::READY)?;
     let event_loop = EventLoop::new(wake);
-    let exit = event_loop.run(|w| shell.step(w))?;
+    let exit = event_loop.run(|w| shell.step(w));
+    if let Some(a) = &mut shell.autopilot {
+        a.print_summary();
+    }
+    let exit = exit?;
     match exit {
         Exit::Done => Ok(Ending::Completed),
         other => {
