@@ -37,6 +37,9 @@ pub struct ReplayArgs {
     /// before the extension (`replay-rapf.mcap`).
     #[arg(long, default_value = "replay.mcap")]
     pub out: PathBuf,
+    /// Replace existing output files (a symlink there is replaced, never followed).
+    #[arg(long)]
+    pub force: bool,
     /// Estimators to run, each on the same replay.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = DEFAULT_FILTERS)]
     pub filters: Vec<EstimatorKind>,
@@ -278,7 +281,7 @@ pub fn run(args: ReplayArgs) -> CliResult {
     let navs: Vec<_> = replay.ticks.iter().map(|t| t.nav).collect();
     let phases = circling_phases(&updraft_log_replay::track_of(&navs));
     if let Some(p) = &args.reference_out {
-        let f = std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let f = updraft_interfaces::files::create_new(p, args.force)?;
         let rows = reference_of_turns(&phases, &replay.frame, replay.utc_start_s);
         write_reference(std::io::BufWriter::new(f), &rows)
             .map_err(|e| format!("{}: {e}", p.display()))?;
@@ -306,8 +309,7 @@ pub fn run(args: ReplayArgs) -> CliResult {
         let estimator_wall_s = t0.elapsed().as_secs_f64();
         let path = out_path(&args.out, kind, several);
         let t1 = Instant::now();
-        let file = std::fs::File::create(&path)
-            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let file = updraft_interfaces::files::create_new(&path, args.force)?;
         write_log(
             std::io::BufWriter::new(file),
             &s,

@@ -97,6 +97,13 @@ fn a_real_flight_replays_scores_and_exports_in_utc_and_lat_lon() {
         "--reference-out",
         csv.to_str().unwrap(),
     ]);
+    // An existing log is not replaced without --force.
+    let again = std::process::Command::new(env!("CARGO_BIN_EXE_updraft"))
+        .args(["replay", igc, "--filters", "centroid", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(1));
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(text.starts_with("utc_s,lat_deg,lon_deg,drift_north_mps,drift_east_mps\n"));
     assert!(
@@ -114,6 +121,7 @@ fn a_real_flight_replays_scores_and_exports_in_utc_and_lat_lon() {
         "--reference",
         csv.to_str().unwrap(),
         "--json",
+        "--force",
     ]);
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let r = &j["filters"][0]["reference"];
@@ -198,7 +206,7 @@ fn the_bench_replays_a_flight_as_the_in_process_replay_does() {
     let igc = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/igc/olsztyn.igc");
     let bench = dir.join("bench.mcap");
     let bus = format!("test-replay-{}", std::process::id());
-    updraft(&[
+    let run = updraft(&[
         "run",
         "--replay",
         igc,
@@ -207,6 +215,8 @@ fn the_bench_replays_a_flight_as_the_in_process_replay_does() {
         "--out",
         bench.to_str().unwrap(),
     ]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!err.contains("missing") && !err.contains("lost:"), "{err}");
     let inproc = dir.join("inproc.mcap");
     updraft(&[
         "replay",

@@ -337,7 +337,8 @@ pub mod component_code {
     /// The MAVLink bridge process (its Health and acks carry the codes of the roles it
     /// stands in for: sensor-bridge, and sim-plant with a live autopilot).
     pub const MAVLINK_BRIDGE: u32 = 6;
-    /// A logged flight replayed in place of the plant and the sensor bridge.
+    /// A logged flight replayed in place of the plant and the sensor bridge (its Health
+    /// and acks carry the codes of those roles).
     pub const LOG_REPLAY: u32 = 7;
 }
 

@@ -420,11 +420,6 @@ fn run_world(
         .into_iter()
         .filter(|c| *c != me && !(replaying && *c == ComponentId::SensorBridge))
         .collect();
-    let health_id = if replaying {
-        ComponentId::LogReplay
-    } else {
-        me
-    };
     let downstream = if replaying {
         ComponentId::SensorBridge.downstream()
     } else {
@@ -438,7 +433,9 @@ fn run_world(
         plant_hz: s.clock.plant_hz,
         truth_out: bus.publisher(Topic::PlantTruth)?,
         health_out: bus.publisher(Topic::Health)?,
-        health: HealthReporter::new(health_id, s),
+        // The log replay's Health carries the plant's code, the role it acks as (the
+        // recorder takes each role's Health by its code).
+        health: HealthReporter::new(me, s),
         counters: Counters::default(),
         command_in: bus.subscriber(Topic::GuidanceCommand)?,
         acks: others
