@@ -18,7 +18,7 @@ use updraft_flight_recorder::{DecodeError, FlightLog, LogError, Recordable, Stam
 use updraft_interfaces::{
     EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate, stats, topics,
 };
-use updraft_pipeline::summary::summarize_streams;
+use updraft_pipeline::summary::{soaring_summary, summarize_streams};
 
 use crate::{CliResult, Error, out};
 
@@ -120,14 +120,12 @@ pub fn run(cmd: LogCommand) -> CliResult {
             }
             let mut files = flight_plots(&log, &out)?;
             // A replayed flight: the thermals found and the turn centres on the map.
-            if updraft_log_replay::logs::is_replay(&log) {
-                let nav = log.read_sorted::<NavState>();
-                let estimates = log.read_sorted::<ThermalEstimate>();
-                if let Some(r) = updraft_log_replay::logs::replay_summary(&log, &nav, &estimates) {
-                    updraft_log_replay::logs::replay_map(&log, &r?, &out)?;
-                }
+            if let Some(r) = replay_summary(&log) {
+                files.extend(updraft_log_replay::logs::replay_map(&log, &r?, &out)?);
             }
-            for f in files.drain(..) {
+            files.sort();
+            files.dedup();
+            for f in files {
                 out::println(format_args!("wrote {}", f.display()))?;
             }
             Ok(())
@@ -507,6 +505,7 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
         update.borrow_mut().push(e.update_time_us * 1e-3)
     });
     let mut summary = file.summary;
+    summary.soaring = soaring_of(log, &scenario);
     if !recorded {
         // Not the default scenario's run: say so rather than print its name and seed.
         summary.scenario = "(not recorded)".into();
@@ -583,21 +582,13 @@ pub fn log_summary(log: &FlightLog) -> LogSummary {
         }
     }
     let update = update.into_inner();
-    // A replayed flight (one message per logged fix, so bounded): its thermals found
-    // and its score against its own circling.
-    let replay = if updraft_log_replay::logs::is_replay(log) {
-        let nav = log.read_sorted::<NavState>();
-        let estimates = log.read_sorted::<ThermalEstimate>();
-        match updraft_log_replay::logs::replay_summary(log, &nav, &estimates) {
-            Some(Ok(r)) => Some(r),
-            Some(Err(e)) => {
-                notes.push(e);
-                None
-            }
-            None => None,
+    let replay = match replay_summary(log) {
+        Some(Ok(r)) => Some(r),
+        Some(Err(e)) => {
+            notes.push(e);
+            None
         }
-    } else {
-        None
+        None => None,
     };
     LogSummary {
         replay,
@@ -669,6 +660,39 @@ impl LogSummary {
         }
         s
     }
+}
+
+/// The soaring loop's figures of a soar-mode log (`None` for any other). They need
+/// the whole flight's truth, estimates and commands at once, so those are read into
+/// memory for a soar-mode log only.
+pub fn soaring_of(
+    log: &FlightLog,
+    scenario: &Scenario,
+) -> Option<updraft_pipeline::SoaringSummary> {
+    if scenario.guidance.mode != updraft_interfaces::GuidanceMode::Soar {
+        return None;
+    }
+    soaring_summary(
+        scenario,
+        &log.read_sorted::<PlantTruth>(),
+        &log.read_sorted::<ThermalEstimate>(),
+        &log.read_sorted::<updraft_interfaces::GuidanceCommand>(),
+    )
+}
+
+/// The replay part of a summary, for a replayed (georeferenced) flight only; `None`
+/// for any other log. A replayed flight's navigation and estimates are read into
+/// memory (one fix per second or slower: a day's flight is a few MB).
+fn replay_summary(
+    log: &FlightLog,
+) -> Option<Result<updraft_log_replay::logs::ReplaySummary, String>> {
+    // Cheap: the georeference is metadata; its errors are the summary's to report.
+    updraft_log_replay::run::GeoReference::from_log(log)
+        .is_some()
+        .then_some(())?;
+    let nav = log.read_sorted::<NavState>();
+    let estimates = log.read_sorted::<ThermalEstimate>();
+    updraft_log_replay::logs::replay_summary(log, &nav, &estimates)
 }
 
 #[cfg(test)]

@@ -24,7 +24,8 @@
 //! 5. **soaring-guidance** ([`Guidance`]) gets the `NavState` published at tick
 //!    `k` (if any; it keeps the last one otherwise), the `ThermalEstimate` published at
 //!    tick `k` (if any) and — only when `guidance.target = truth` — `PlantTruth[k]`
-//!    (for the true thermal centre, the paper's set-up); it publishes the
+//!    (for the true thermal centre, the paper's set-up), and the `EnergyRate` of tick
+//!    `k` if one was published (the soaring state machine's lift trigger); it publishes the
 //!    `GuidanceCommand` of tick `k`, which acts on the plant at tick `k + d`.
 //!
 //! Every message's header carries `tick = k`; `sim_time_ns` is the tick's time, except
@@ -57,7 +58,7 @@ use updraft_sensor_bridge::SensorBridge;
 use updraft_sim_plant::{Plant, PlantError};
 use updraft_soaring_guidance::{Guidance, GuidanceInput};
 
-pub use summary::{RunSummary, summarize};
+pub use summary::{RunSummary, SoaringSummary, soaring_summary, summarize};
 pub use updraft_interfaces::RunEnd;
 
 /// Every message produced in one tick.
@@ -123,6 +124,12 @@ impl RunRecord {
         );
         s.end_reason = self.end.map(|e| e.name().to_string());
         s.messages.recorded = self.message_count();
+        s.soaring = summary::soaring_summary(
+            &resolve_draw(scenario),
+            &self.truths,
+            &self.estimates,
+            &self.commands,
+        );
         s
     }
 
@@ -262,6 +269,7 @@ impl Pipeline {
                 nav: sensed.nav.as_ref(),
                 truth: Some(&truth),
                 estimate: estimate.as_ref(),
+                energy: energy.as_ref(),
             },
         );
         self.pending.push_back(command);

@@ -24,6 +24,7 @@
 use std::collections::VecDeque;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -48,6 +49,9 @@ use updraft_runtime::{
 pub const LOOPBACK_TELEMETRY_TIMEOUT: Duration = Duration::from_secs(1);
 /// How often the bridge looks at its link when nothing arrives (heartbeat, loss).
 pub const POLL_PERIOD: Duration = Duration::from_millis(100);
+/// Loopback: while a tick the plant has acknowledged waits for its telemetry, the
+/// bridge looks again this often (the link thread's wake-up is the normal path).
+pub const HELD_TICK_RECHECK: Duration = Duration::from_millis(1);
 /// Live: ticks the bridge holds while the bench catches up (≈ 80 s at 50 Hz); older
 /// ones are dropped and counted late, so memory stays bounded.
 pub const MAX_HELD_TICKS: usize = 4096;
@@ -57,6 +61,19 @@ fn cfg_err(m: impl std::fmt::Display) -> RuntimeError {
 }
 
 type SendFn = Box<dyn FnMut(&[u8]) -> std::io::Result<()> + Send>;
+
+/// Wake-ups of the bridge the link thread could not deliver (printed at the end; the
+/// bridge then finds the data at its next timed look, [`HELD_TICK_RECHECK`]).
+static WAKE_FAILURES: AtomicU64 = AtomicU64::new(0);
+
+fn wake(waker: &Option<(Bus, Waker)>) {
+    let ok = waker
+        .as_ref()
+        .is_some_and(|(_, w)| w.notify(wake_id::DATA).is_ok());
+    if !ok {
+        WAKE_FAILURES.fetch_add(1, Ordering::Relaxed);
+    }
+}
 
 /// The write side of the link, set by the reader thread once the peer is known.
 #[derive(Clone, Default)]
@@ -97,8 +114,17 @@ fn open_link(
     bus: &str,
     out: LinkOut,
     tx: Sender<Rx>,
+    fifo_priority: Option<i32>,
 ) -> Result<bool, RuntimeError> {
     let bus = bus.to_string();
+    // Realtime: the thread takes the process's SCHED_FIFO class itself (a new thread
+    // does not inherit it: SCHED_RESET_ON_FORK), or a loaded machine delays every
+    // datagram by milliseconds.
+    let fifo = move || {
+        if let Some(p) = fifo_priority {
+            let _ = updraft_runtime::realtime::enter_fifo(p);
+        }
+    };
     // The thread's own node: iceoryx2 ports stay in the thread that made them.
     let notifier = move || -> Option<(Bus, Waker)> {
         let b = Bus::open_sibling(&bus, "mavlink-bridge-rx").ok()?;
@@ -133,6 +159,7 @@ fn open_link(
             spawn(
                 "mavlink-rx",
                 Box::new(move || {
+                    fifo();
                     let waker = notifier();
                     let mut buf = vec![0u8; 65536];
                     loop {
@@ -156,9 +183,7 @@ fn open_link(
                                 if tx.send(item).is_err() {
                                     return;
                                 }
-                                if let Some((_, w)) = &waker {
-                                    let _ = w.notify(wake_id::DATA);
-                                }
+                                wake(&waker);
                             }
                             // A udpout peer not listening yet: try again.
                             Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
@@ -179,6 +204,7 @@ fn open_link(
             spawn(
                 "mavlink-rx",
                 Box::new(move || {
+                    fifo();
                     let waker = notifier();
                     let opened: std::io::Result<(Box<dyn Read + Send>, SendFn)> = (|| {
                         let (r, w): (Box<dyn Read + Send>, Box<dyn Write + Send>) = match &a {
@@ -225,9 +251,7 @@ fn open_link(
                                 if tx.send(item).is_err() {
                                     return;
                                 }
-                                if let Some((_, w)) = &waker {
-                                    let _ = w.notify(wake_id::DATA);
-                                }
+                                wake(&waker);
                             }
                             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                             Err(e) => {
@@ -331,6 +355,8 @@ struct BridgeShell {
     received: VecDeque<(u64, Instant)>,
     latency_ns: Vec<f64>,
     ended: bool,
+    /// Live: every other component is up (before that the telemetry is not ticked).
+    bench_up: bool,
     shown_link: LinkState,
     shown_degradation: u32,
     shown_unknown: u64,
@@ -509,6 +535,11 @@ impl BridgeShell {
     }
 
     fn step_live(&mut self) -> Result<Flow, RuntimeError> {
+        if !self.bench_up {
+            // Tick 0 is the first attitude once every component can take it.
+            self.core.restart_clock();
+            return Ok(Flow::Wait);
+        }
         for a in &mut self.down_acks {
             let of = a.of();
             let b = &mut self.barrier;
@@ -585,7 +616,14 @@ impl BridgeShell {
             )));
         }
         let now = self.now_ns(Instant::now());
-        self.core.poll(now);
+        if self.live && !self.bench_up {
+            self.bench_up = updraft_runtime::bus::ack_streams(&self.down_acks, false).is_empty();
+        }
+        // Live: the companion announces itself (heartbeat, stream requests) once the
+        // bench can take telemetry.
+        if !self.live || self.bench_up {
+            self.core.poll(now);
+        }
         let flow = if self.live {
             self.step_live()?
         } else {
@@ -611,9 +649,14 @@ impl BridgeShell {
         if self.ended {
             return Ok(Flow::Done);
         }
+        let next = if self.held.is_some() {
+            HELD_TICK_RECHECK
+        } else {
+            POLL_PERIOD
+        };
         Ok(match flow {
             Flow::Done => Flow::Done,
-            _ => Flow::WaitUntil(Instant::now() + POLL_PERIOD),
+            _ => Flow::WaitUntil(Instant::now() + next),
         })
     }
 
@@ -643,6 +686,10 @@ impl BridgeShell {
             s.link_losses,
             self.send_failures
         );
+        let missed = WAKE_FAILURES.load(Ordering::Relaxed);
+        if missed > 0 {
+            eprintln!("mavlink-bridge: note: {missed} wake-ups from the link thread not delivered");
+        }
         let l = sorted_finite(self.latency_ns.iter().copied());
         let ms = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.3} ms", x * 1e-6));
         eprintln!(
@@ -686,7 +733,9 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
     let (tx, rx) = channel();
     let link_out = LinkOut::default();
     let wake = bus.wake_listener(me.name())?;
-    let datagram = open_link(&address, &cfg.bus, link_out.clone(), tx)?;
+    let fifo = (cfg.clock == updraft_runtime::ClockMode::Realtime)
+        .then(|| updraft_runtime::realtime::fifo_priority(me));
+    let datagram = open_link(&address, &cfg.bus, link_out.clone(), tx, fifo)?;
     let others: Vec<ComponentId> = [
         ComponentId::EnergyEstimator,
         ComponentId::ThermalEstimator,
@@ -739,6 +788,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         received: VecDeque::new(),
         latency_ns: Vec::new(),
         ended: false,
+        bench_up: false,
         shown_link: LinkState::Waiting,
         shown_degradation: 0,
         shown_unknown: 0,
