@@ -45,7 +45,7 @@ pub struct ReplayArgs {
     pub filters: Vec<EstimatorKind>,
     /// The sink polar: `auto` (the file's glider type if it names a known glider, else
     /// ls8-15m), a named polar (asg29e-18m, ls8-15m, discus2b, ask21, std-cirrus), or
-    /// `scenario` (the scenario's [aircraft] drag polar).
+    /// `scenario` (the scenario's `[aircraft]` drag polar).
     #[arg(long, default_value = "auto", value_name = "auto|NAME|scenario")]
     pub polar: String,
     /// The altitude the replay uses (`auto`: pressure, unless the file's never moves).
