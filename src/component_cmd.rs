@@ -51,6 +51,9 @@ pub struct ComponentArgs {
     /// thermal-estimator: particle-cloud rate of a particle filter, Hz of sim time (0: none).
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_HZ)]
     pub cloud_hz: f64,
+    /// log-replay (required) and flight-recorder: the IGC flight replayed.
+    #[arg(long, value_name = "FILE.igc")]
+    pub replay: Option<PathBuf>,
     /// thermal-estimator: particles kept in the decimated cloud.
     #[arg(long, default_value_t = crate::process::estimator::DEFAULT_CLOUD_PARTICLES)]
     pub cloud_particles: usize,
@@ -76,6 +79,7 @@ pub fn run(args: ComponentArgs) -> CliResult<ExitCode> {
         cloud_hz: args.cloud_hz,
         cloud_particles: args.cloud_particles,
         mavlink: args.mavlink.options(args.mavlink_loopback),
+        replay: args.replay,
     };
     Ok(match process::run(name, &cfg)? {
         Ending::Completed => ExitCode::SUCCESS,

@@ -37,12 +37,15 @@ pub struct ReplayArgs {
     /// before the extension (`replay-rapf.mcap`).
     #[arg(long, default_value = "replay.mcap")]
     pub out: PathBuf,
+    /// Replace existing output files (a symlink there is replaced, never followed).
+    #[arg(long)]
+    pub force: bool,
     /// Estimators to run, each on the same replay.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = DEFAULT_FILTERS)]
     pub filters: Vec<EstimatorKind>,
     /// The sink polar: `auto` (the file's glider type if it names a known glider, else
     /// ls8-15m), a named polar (asg29e-18m, ls8-15m, discus2b, ask21, std-cirrus), or
-    /// `scenario` (the scenario's [aircraft] drag polar).
+    /// `scenario` (the scenario's `[aircraft]` drag polar).
     #[arg(long, default_value = "auto", value_name = "auto|NAME|scenario")]
     pub polar: String,
     /// The altitude the replay uses (`auto`: pressure, unless the file's never moves).
@@ -217,6 +220,25 @@ pub fn load_replay(
     Ok((flight, replay, geo))
 }
 
+/// The replay `updraft run --replay` runs (every process computes the same one: the
+/// file's own polar choice, pressure altitude, TAS and VAT when present).
+pub fn bench_replay(file: &Path, scenario: &Scenario) -> Result<Replay, Error> {
+    load_replay(file, "auto", Altitude::Auto, false, false, scenario).map(|(_, r, _)| r)
+}
+
+/// The georeference of [`bench_replay`].
+pub fn bench_geo(file: &Path, scenario: &Scenario) -> Result<GeoReference, Error> {
+    load_replay(file, "auto", Altitude::Auto, false, false, scenario).map(|(_, _, g)| g)
+}
+
+/// The K2 of `--k2 auto` (W): m g times the replay's netto noise per fix, or the
+/// scenario's without enough fixes.
+pub fn auto_k2_w(replay: &Replay, scenario: &Scenario) -> f64 {
+    replay.netto_noise_mps().map_or(scenario.filter.k2_w, |n| {
+        scenario.aircraft.mass_kg * updraft_interfaces::physics::G_MPS2 * n
+    })
+}
+
 /// The output path of `kind` when several filters run.
 fn out_path(out: &Path, kind: EstimatorKind, several: bool) -> PathBuf {
     if !several {
@@ -259,7 +281,7 @@ pub fn run(args: ReplayArgs) -> CliResult {
     let navs: Vec<_> = replay.ticks.iter().map(|t| t.nav).collect();
     let phases = circling_phases(&updraft_log_replay::track_of(&navs));
     if let Some(p) = &args.reference_out {
-        let f = std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let f = updraft_interfaces::files::create_new(p, args.force)?;
         let rows = reference_of_turns(&phases, &replay.frame, replay.utc_start_s);
         write_reference(std::io::BufWriter::new(f), &rows)
             .map_err(|e| format!("{}: {e}", p.display()))?;
@@ -268,9 +290,7 @@ pub fn run(args: ReplayArgs) -> CliResult {
     let noise = replay.netto_noise_mps();
     let k2_w = match args.k2.as_str() {
         "scenario" => scenario.filter.k2_w,
-        "auto" => noise.map_or(scenario.filter.k2_w, |n| {
-            scenario.aircraft.mass_kg * updraft_interfaces::physics::G_MPS2 * n
-        }),
+        "auto" => auto_k2_w(&replay, &scenario),
         v => v
             .parse::<f64>()
             .ok()
@@ -289,8 +309,7 @@ pub fn run(args: ReplayArgs) -> CliResult {
         let estimator_wall_s = t0.elapsed().as_secs_f64();
         let path = out_path(&args.out, kind, several);
         let t1 = Instant::now();
-        let file = std::fs::File::create(&path)
-            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let file = updraft_interfaces::files::create_new(&path, args.force)?;
         write_log(
             std::io::BufWriter::new(file),
             &s,
@@ -391,11 +410,11 @@ pub fn report_text(r: &ReplayReport) -> String {
             .filter(|p| p.turns.len() >= LOCK_TARGET_TURNS)
             .count()
     ));
-    s.push_str("\n| estimator | estimates | locked | predictive median / p90 (m) | persistence median / p90 (m) | ≥3-turn phases locked ≤ 45 s | median lock time (s) | reference median / p90 (m) | × real time |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("\n| estimator | estimates | locked | predictive median / p90 (m) | persistence median / p90 (m) | ≥3-turn phases locked ≤ 45 s (near ≤ 60 m) | median lock time (s) | median distance at lock (m) | reference median / p90 (m) | × real time |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for f in &r.filters {
         let sc = &f.score;
         s.push_str(&format!(
-            "| {} | {} | {} | {} / {} | {} / {} | {}/{} | {} | {} | {:.0} |\n",
+            "| {} | {} | {} | {} / {} | {} / {} | {}/{} ({}) | {} | {} | {} | {:.0} |\n",
             f.filter,
             f.estimates,
             f.locked_estimates,
@@ -405,7 +424,9 @@ pub fn report_text(r: &ReplayReport) -> String {
             opt(sc.persistence.p90_m, 1),
             sc.long_phases_locked_in_time,
             sc.long_phases,
+            sc.long_phases_near_locked_in_time,
             opt(sc.median_lock_time_s, 0),
+            opt(sc.median_lock_distance_m, 0),
             f.reference
                 .map(|d| format!("{} / {}", opt(d.median_m, 1), opt(d.p90_m, 1)))
                 .unwrap_or("–".into()),

@@ -88,12 +88,29 @@ pub struct RunArgs {
     /// sensor-bridge's place.
     #[arg(long, conflicts_with = "mavlink")]
     pub mavlink_loopback: bool,
+    /// Replay a logged flight (IGC) in place of sim-plant and sensor-bridge: one
+    /// log-replay process publishes its nav and air data fix by fix; every other
+    /// process is unchanged (lockstep only; the particle filters' K2 from the flight's
+    /// netto noise, as `updraft replay --k2 auto`; no estimator restarts; no particle
+    /// cloud: at one tick per fix, 1–9 s of sim time, it would come every tick).
+    #[arg(long, value_name = "FILE.igc", conflicts_with_all = ["mavlink", "mavlink_loopback"])]
+    pub replay: Option<PathBuf>,
 }
 
 impl RunArgs {
     /// The processes this run starts: the bench, or with MAVLink the bridge in place
-    /// of sensor-bridge (loopback) or of sim-plant and sensor-bridge (live).
+    /// of sensor-bridge (loopback) or of sim-plant and sensor-bridge (live), or with
+    /// `--replay` the log replay in place of sim-plant and sensor-bridge.
     pub fn processes(&self) -> Vec<ComponentId> {
+        if self.replay.is_some() {
+            return std::iter::once(ComponentId::LogReplay)
+                .chain(
+                    ComponentId::ALL
+                        .into_iter()
+                        .filter(|c| !ComponentId::ROLES_OF_LOG_REPLAY.contains(c)),
+                )
+                .collect();
+        }
         let live = self.mavlink.mavlink.is_some();
         let mut v: Vec<ComponentId> = ComponentId::ALL
             .into_iter()
@@ -262,6 +279,9 @@ fn spawn(
         .arg(args.clock.name())
         .stdin(Stdio::null())
         .stdout(Stdio::null());
+    if let (Some(igc), ComponentId::LogReplay | ComponentId::FlightRecorder) = (&args.replay, id) {
+        cmd.arg("--replay").arg(igc);
+    }
     match id {
         ComponentId::FlightRecorder => {
             // The launcher created the file (new) before starting anyone; the recorder
@@ -269,7 +289,12 @@ fn spawn(
             cmd.arg("--out").arg(&args.out).arg("--force");
         }
         ComponentId::ThermalEstimator => {
-            cmd.arg("--cloud-hz").arg(args.cloud_hz.to_string());
+            let hz = if args.replay.is_some() {
+                0.0
+            } else {
+                args.cloud_hz
+            };
+            cmd.arg("--cloud-hz").arg(hz.to_string());
         }
         ComponentId::MavlinkBridge => {
             match (&args.mavlink.mavlink, loopback_port) {
@@ -340,8 +365,17 @@ fn lock_bus(bus: &str) -> CliResult<std::fs::File> {
 pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     // The children get the concrete scenario: a draw is resolved once, here, so every
     // process (and the recorder's metadata) has the same thermals.
-    let scenario = updraft_models::draw::resolve_draw(&args.scenario.load()?);
+    let mut scenario = updraft_models::draw::resolve_draw(&args.scenario.load()?);
     scenario.validate()?;
+    let mut replay_ticks = None;
+    if let Some(igc) = &args.replay {
+        if args.clock != ClockMode::Lockstep {
+            return Err("--replay runs in lockstep only (a log's fixes are not paced)".into());
+        }
+        let replay = crate::replay_cmd::bench_replay(igc, &scenario)?;
+        scenario.filter.k2_w = crate::replay_cmd::auto_k2_w(&replay, &scenario);
+        replay_ticks = Some(replay.ticks.len() as u64);
+    }
     if args.mavlink.mavlink.is_some()
         && scenario.guidance.target == updraft_interfaces::GuidanceTarget::Truth
     {
@@ -387,7 +421,14 @@ pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     let scenario_file =
         std::env::temp_dir().join(format!("updraft-{}-{}.toml", args.bus, std::process::id()));
     std::fs::write(&scenario_file, scenario.to_toml())?;
-    let result = supervise(args, &scenario, &scenario_file, &bus, &mut obs);
+    let result = supervise(
+        args,
+        &scenario,
+        &scenario_file,
+        &bus,
+        &mut obs,
+        replay_ticks,
+    );
     let _ = std::fs::remove_file(&scenario_file);
     result
 }
@@ -398,6 +439,7 @@ fn supervise(
     scenario_file: &std::path::Path,
     bus: &Bus,
     obs: &mut Observer,
+    replay_ticks: Option<u64>,
 ) -> CliResult<ExitCode> {
     let realtime = args.clock == ClockMode::Realtime;
     let wake = bus.wake_listener(updraft_runtime::LAUNCHER)?;
@@ -415,7 +457,7 @@ fn supervise(
         eprintln!("updraft run: started {id} (pid {})", child.id());
         children.procs.push((id, child, None));
     }
-    let total_ticks = scenario.total_ticks() + 1;
+    let total_ticks = replay_ticks.unwrap_or(scenario.total_ticks() + 1);
     let mut progress = Progress::new(total_ticks);
     let mut figures = Figures::default();
     let mut failures: Vec<String> = Vec::new();

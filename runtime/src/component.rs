@@ -20,6 +20,10 @@ pub enum ComponentId {
     ThermalEstimator,
     SoaringGuidance,
     FlightRecorder,
+    /// A logged flight (IGC) in place of the plant and the sensor bridge
+    /// (`updraft run --replay`): one process that takes both their roles in the
+    /// protocol ([`ComponentId::ROLES_OF_LOG_REPLAY`]), so the graph below is the same.
+    LogReplay,
     /// Companion-computer mode: stands in for sensor-bridge (and for sim-plant with a
     /// live autopilot) on the bus, fed over MAVLink. Not one of [`Self::ALL`], the
     /// bench's graph: it publishes the acks of the roles it takes.
@@ -38,15 +42,19 @@ impl ComponentId {
     ];
 
     /// Every process `updraft component` can run: the graph's and the stand-ins.
-    pub const PROCESSES: [ComponentId; 7] = [
+    pub const PROCESSES: [ComponentId; 8] = [
         Self::SimPlant,
         Self::SensorBridge,
         Self::EnergyEstimator,
         Self::ThermalEstimator,
         Self::SoaringGuidance,
         Self::FlightRecorder,
+        Self::LogReplay,
         Self::MavlinkBridge,
     ];
+
+    /// The components whose place the log replay takes (it acks as both).
+    pub const ROLES_OF_LOG_REPLAY: [ComponentId; 2] = [Self::SimPlant, Self::SensorBridge];
 
     /// Process name, as in `updraft component <name>` and in service names.
     pub fn name(self) -> &'static str {
@@ -57,6 +65,7 @@ impl ComponentId {
             Self::ThermalEstimator => "thermal-estimator",
             Self::SoaringGuidance => "soaring-guidance",
             Self::FlightRecorder => "flight-recorder",
+            Self::LogReplay => "log-replay",
             Self::MavlinkBridge => "mavlink-bridge",
         }
     }
@@ -70,6 +79,7 @@ impl ComponentId {
             Self::ThermalEstimator => component_code::THERMAL_ESTIMATOR,
             Self::SoaringGuidance => component_code::SOARING_GUIDANCE,
             Self::FlightRecorder => component_code::FLIGHT_RECORDER,
+            Self::LogReplay => component_code::LOG_REPLAY,
             Self::MavlinkBridge => component_code::MAVLINK_BRIDGE,
         }
     }
@@ -85,7 +95,7 @@ impl ComponentId {
     /// waits for everyone.
     pub fn upstream(self) -> &'static [ComponentId] {
         match self {
-            Self::SimPlant | Self::MavlinkBridge => &[],
+            Self::SimPlant | Self::MavlinkBridge | Self::LogReplay => &[],
             Self::SensorBridge => &[Self::SimPlant],
             Self::EnergyEstimator => &[Self::SensorBridge],
             Self::ThermalEstimator => &[Self::SensorBridge, Self::EnergyEstimator],

@@ -35,6 +35,8 @@ pub struct ProcessConfig {
     pub cloud_particles: usize,
     /// MAVLink: the mavlink-bridge's link, or sim-plant's simulated autopilot.
     pub mavlink: MavlinkOptions,
+    /// log-replay and flight-recorder: the IGC file replayed (`updraft run --replay`).
+    pub replay: Option<PathBuf>,
 }
 
 /// MAVLink options of a process (companion-computer mode and its loopback).
