@@ -160,16 +160,7 @@ pub fn choose_polar(name: &str, flight: &Flight, scenario: &Scenario) -> Result<
             Ok(g.polar())
         }
         "scenario" => {
-            let a = &scenario.aircraft;
-            let af = Airframe {
-                mass_kg: a.mass_kg,
-                wing_area_m2: a.wing_area_m2,
-                cd0: a.cd0,
-                induced_drag_k: a.induced_drag_k,
-                cl_max: a.cl_max,
-                max_power_w: a.max_power_w,
-                air_density_kgpm3: a.air_density_kgpm3,
-            };
+            let af = Airframe::from_aircraft(&scenario.aircraft);
             af.validate()?;
             Ok(Polar::Airframe(af))
         }

@@ -33,20 +33,6 @@ fn script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/mavlink_autopilot.py")
 }
 
-fn python_missing() -> Option<String> {
-    match Command::new("python3")
-        .args(["-c", "import mcap, pymavlink"])
-        .output()
-    {
-        Err(e) => Some(format!("python3 not runnable: {e}")),
-        Ok(o) if !o.status.success() => Some(format!(
-            "python modules missing: {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        )),
-        Ok(_) => None,
-    }
-}
-
 /// A child killed and reaped on drop.
 struct Guard(Option<Child>);
 
@@ -67,7 +53,7 @@ fn scratch(name: &str) -> PathBuf {
 
 #[test]
 fn pymavlink_autopilot_gets_converging_estimates_and_valid_guided_commands() {
-    if let Some(why) = python_missing() {
+    if let Some(why) = common::python_missing("mcap, pymavlink") {
         if std::env::var_os("UPDRAFT_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
             panic!("{why} (UPDRAFT_REQUIRE_PYTHON=1)");
         }

@@ -5,6 +5,8 @@
 //! jsonschema`). Without them the test prints why and passes, unless
 //! `UPDRAFT_REQUIRE_PYTHON=1` (CI sets it) makes that a failure.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -15,24 +17,9 @@ fn script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/validate_mcap.py")
 }
 
-/// `Some(reason)` if the Python side cannot run here.
-fn python_missing() -> Option<String> {
-    match Command::new("python3")
-        .args(["-c", "import mcap, jsonschema"])
-        .output()
-    {
-        Err(e) => Some(format!("python3 not runnable: {e}")),
-        Ok(o) if !o.status.success() => Some(format!(
-            "python modules missing: {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        )),
-        Ok(_) => None,
-    }
-}
-
 #[test]
 fn the_reference_python_reader_validates_every_message() {
-    if let Some(why) = python_missing() {
+    if let Some(why) = common::python_missing("mcap, jsonschema") {
         if std::env::var_os("UPDRAFT_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
             panic!("{why} (UPDRAFT_REQUIRE_PYTHON=1)");
         }

@@ -279,12 +279,7 @@ fn fly(
         record.navs.iter().map(|n| (n.header.tick, n)).collect();
     let own = Estimator::new(sc.filter.kind, sc.filter.particles);
     let mut rows = Vec::with_capacity(estimators.len());
-    for &spec in estimators {
-        let spec = if sweeps_particles {
-            spec.with_particles(sc.filter.particles)
-        } else {
-            spec
-        };
+    for spec in estimators.iter().map(|&e| swept(e, sweeps_particles, &sc)) {
         // The pipeline already ran the scenario's own filter on this stream, with the
         // same seed: its estimates are the replay's (tested), so reuse them.
         let replayed;
@@ -319,12 +314,7 @@ fn fly_closed_loops(
     sweeps_particles: bool,
 ) -> FlightRows {
     let mut rows = Vec::with_capacity(estimators.len());
-    for &spec in estimators {
-        let spec = if sweeps_particles {
-            spec.with_particles(sc.filter.particles)
-        } else {
-            spec
-        };
+    for spec in estimators.iter().map(|&e| swept(e, sweeps_particles, sc)) {
         let mut own = sc.clone();
         own.filter.kind = spec.kind();
         if let Some(n) = spec.particles() {
@@ -423,6 +413,16 @@ fn row_from_summary(
         update_us_median,
         // The drawn columns: `RunRow::with_drawn`, for a run that drew.
         ..RunRow::default()
+    }
+}
+
+/// The estimator as run on a scenario of a particle-count sweep (`--vary
+/// filter.particles`: the swept count), else as listed.
+fn swept(spec: Estimator, sweeps_particles: bool, sc: &Scenario) -> Estimator {
+    if sweeps_particles {
+        spec.with_particles(sc.filter.particles)
+    } else {
+        spec
     }
 }
 

@@ -517,6 +517,23 @@ pub struct TickAck {
 
 impl_has_header!(TickAck);
 
+impl TickAck {
+    /// The plant's final ack (its stream's last word): the run ended at tick `tick`
+    /// (sim time `sim_time_ns`) for `end_reason` ([`ack_flags`] `END_*`).
+    pub fn final_ack(sim_time_ns: u64, tick: u64, end_reason: u32) -> Self {
+        Self {
+            header: Header {
+                sim_time_ns,
+                tick,
+                seq: 0,
+            },
+            flags: ack_flags::FINAL,
+            end_reason,
+            ..Default::default()
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -85,6 +85,21 @@ impl Default for Airframe {
 }
 
 impl Airframe {
+    /// The scenario's `[aircraft]` figures. `max_power_w` is raised to the smallest
+    /// positive value: [`Airframe::validate`] wants it positive, while a glider without
+    /// a motor has 0 (the plant clamps the power with the scenario's own figure).
+    pub fn from_aircraft(a: &updraft_interfaces::AircraftConfig) -> Self {
+        Airframe {
+            mass_kg: a.mass_kg,
+            wing_area_m2: a.wing_area_m2,
+            cd0: a.cd0,
+            induced_drag_k: a.induced_drag_k,
+            cl_max: a.cl_max,
+            max_power_w: a.max_power_w.max(f64::MIN_POSITIVE),
+            air_density_kgpm3: a.air_density_kgpm3,
+        }
+    }
+
     /// `k = 1 / (π e AR)` from the aspect ratio and the Oswald efficiency factor.
     pub fn induced_drag_k_from(aspect_ratio: f64, oswald_efficiency: f64) -> f64 {
         1.0 / (std::f64::consts::PI * oswald_efficiency * aspect_ratio)

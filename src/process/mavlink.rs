@@ -591,16 +591,7 @@ impl BridgeShell {
     /// Live: the plant's last word (everyone may exit).
     fn finish(&mut self, reason: u32) -> Result<(), RuntimeError> {
         if let Some(plant) = &mut self.plant_ack {
-            plant.send_ack(TickAck {
-                header: updraft_interfaces::Header {
-                    sim_time_ns: 0,
-                    tick: self.next,
-                    seq: 0,
-                },
-                flags: ack_flags::FINAL,
-                end_reason: reason,
-                ..Default::default()
-            })?;
+            plant.send_ack(TickAck::final_ack(0, self.next, reason))?;
             for w in &self.everyone {
                 w.notify(wake_id::DATA)?;
             }

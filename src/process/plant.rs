@@ -231,27 +231,11 @@ impl PlantShell {
     fn finish(&mut self, reason: u32) -> Result<(), RuntimeError> {
         if let World::Replay(r) = &mut self.world {
             // The sensor bridge's stream ends with the run too.
-            r.sensor_ack.send_ack(TickAck {
-                header: updraft_interfaces::Header {
-                    sim_time_ns: self.last_sim_ns,
-                    tick: self.next,
-                    seq: 0,
-                },
-                flags: ack_flags::FINAL,
-                end_reason: reason,
-                ..Default::default()
-            })?;
+            r.sensor_ack
+                .send_ack(TickAck::final_ack(self.last_sim_ns, self.next, reason))?;
         }
-        self.ack_out.send_ack(TickAck {
-            header: updraft_interfaces::Header {
-                sim_time_ns: self.last_sim_ns,
-                tick: self.next,
-                seq: 0,
-            },
-            flags: ack_flags::FINAL,
-            end_reason: reason,
-            ..Default::default()
-        })?;
+        self.ack_out
+            .send_ack(TickAck::final_ack(self.last_sim_ns, self.next, reason))?;
         for w in &self.everyone {
             w.notify(wake_id::DATA)?;
         }

@@ -153,3 +153,21 @@ impl Drop for Bench {
         }
     }
 }
+
+/// `Some(reason)` if `python3` cannot import `modules` (a comma-separated list, as in
+/// an `import` statement) here; the Python-side tests then skip, or fail under
+/// `UPDRAFT_REQUIRE_PYTHON=1`.
+#[allow(dead_code)]
+pub fn python_missing(modules: &str) -> Option<String> {
+    match Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .output()
+    {
+        Err(e) => Some(format!("python3 not runnable: {e}")),
+        Ok(o) if !o.status.success() => Some(format!(
+            "python modules missing: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        )),
+        Ok(_) => None,
+    }
+}

@@ -323,15 +323,7 @@ impl MavlinkBridge {
     /// scenario.
     pub fn new(scenario: &Scenario, cfg: BridgeConfig) -> Self {
         let a = &scenario.aircraft;
-        let airframe = Airframe {
-            mass_kg: a.mass_kg,
-            wing_area_m2: a.wing_area_m2,
-            cd0: a.cd0,
-            induced_drag_k: a.induced_drag_k,
-            cl_max: a.cl_max,
-            max_power_w: a.max_power_w.max(f64::MIN_POSITIVE),
-            air_density_kgpm3: a.air_density_kgpm3,
-        };
+        let airframe = Airframe::from_aircraft(a);
         let aspect =
             1.0 / (std::f64::consts::PI * updraft_sim_plant::OSWALD_E * a.induced_drag_k.max(1e-6));
         Self {

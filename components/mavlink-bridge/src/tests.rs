@@ -59,16 +59,7 @@ fn loopback() -> (MavlinkBridge, SimAutopilot) {
 }
 
 fn airframe(s: &Scenario) -> Airframe {
-    let a = &s.aircraft;
-    Airframe {
-        mass_kg: a.mass_kg,
-        wing_area_m2: a.wing_area_m2,
-        cd0: a.cd0,
-        induced_drag_k: a.induced_drag_k,
-        cl_max: a.cl_max,
-        max_power_w: a.max_power_w,
-        air_density_kgpm3: a.air_density_kgpm3,
-    }
+    Airframe::from_aircraft(&s.aircraft)
 }
 
 #[test]

@@ -242,17 +242,7 @@ impl Plant {
     /// `streams::derive_seed(scenario.seed, streams::PLANT)`.
     pub fn new(scenario: &Scenario, seed: u64) -> Result<Self, PlantError> {
         let a = &scenario.aircraft;
-        let airframe = Airframe {
-            mass_kg: a.mass_kg,
-            wing_area_m2: a.wing_area_m2,
-            cd0: a.cd0,
-            induced_drag_k: a.induced_drag_k,
-            cl_max: a.cl_max,
-            // Airframe::validate wants it positive; a glider without motor has 0 and
-            // the plant's own clamp uses the scenario's figure.
-            max_power_w: a.max_power_w.max(f64::MIN_POSITIVE),
-            air_density_kgpm3: a.air_density_kgpm3,
-        };
+        let airframe = Airframe::from_aircraft(a);
         airframe
             .validate()
             .map_err(|e| PlantError(format!("aircraft: {e}")))?;

@@ -278,12 +278,7 @@ impl Guidance {
         }
         self.update_mode();
 
-        let header = Header {
-            sim_time_ns,
-            tick,
-            seq: self.seq,
-        };
-        self.seq += 1;
+        let header = self.next_header(tick, sim_time_ns);
         let mut cmd = GuidanceCommand {
             header,
             mode: if self.centring {
@@ -372,14 +367,19 @@ impl Guidance {
         (course, va / r)
     }
 
-    /// One tick of the soaring state machine (`mode = soar`).
-    fn step_soar(&mut self, tick: u64, sim_time_ns: u64) -> GuidanceCommand {
-        let header = Header {
+    /// The header of the next command (its sequence number taken).
+    fn next_header(&mut self, tick: u64, sim_time_ns: u64) -> Header {
+        self.seq += 1;
+        Header {
             sim_time_ns,
             tick,
-            seq: self.seq,
-        };
-        self.seq += 1;
+            seq: self.seq - 1,
+        }
+    }
+
+    /// One tick of the soaring state machine (`mode = soar`).
+    fn step_soar(&mut self, tick: u64, sim_time_ns: u64) -> GuidanceCommand {
+        let header = self.next_header(tick, sim_time_ns);
         let mut cmd = GuidanceCommand {
             header,
             mode: guidance_code::SOAR,
