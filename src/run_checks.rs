@@ -32,22 +32,29 @@ impl Delivery {
     }
 }
 
-/// The rate-bound outputs of a run of `ticks` plant ticks: a truth and a command every
-/// tick. (Estimates are not counted: an estimator may publish fewer than one per filter
-/// update; a slow one shows in the lags and the on-time rate.)
-pub fn deliveries(log: &FlightLog, ticks: u64) -> Vec<Delivery> {
-    [
+/// The rate-bound outputs of a run of `ticks` plant ticks of the bench `processes`:
+/// every tick the data source's (sim-plant's truth; else the log replay's or the
+/// MAVLink bridge's navigation state) and a command. (Estimates are not counted: an
+/// estimator may publish fewer than one per filter update; a slow one shows in the
+/// lags and the on-time rate.)
+pub fn deliveries(log: &FlightLog, ticks: u64, processes: &[ComponentId]) -> Vec<Delivery> {
+    let source = [
         (ComponentId::SimPlant, topics::PLANT_TRUTH),
-        (ComponentId::SoaringGuidance, topics::GUIDANCE_COMMAND),
+        (ComponentId::LogReplay, topics::NAV_STATE),
+        (ComponentId::MavlinkBridge, topics::NAV_STATE),
     ]
     .into_iter()
-    .map(|(component, topic)| Delivery {
-        component,
-        topic,
-        recorded: log.topic_count(topic),
-        expected: ticks,
-    })
-    .collect()
+    .find(|(c, _)| processes.contains(c));
+    source
+        .into_iter()
+        .chain([(ComponentId::SoaringGuidance, topics::GUIDANCE_COMMAND)])
+        .map(|(component, topic)| Delivery {
+            component,
+            topic,
+            recorded: log.topic_count(topic),
+            expected: ticks,
+        })
+        .collect()
 }
 
 /// The last Health of each component in the log.

@@ -586,7 +586,7 @@ fn supervise(
             // Only a run that reached its end is held to its rates.
             if figures.end_reason.is_some() && failures.is_empty() && interrupted.is_none() {
                 let on_time = realtime.then_some((figures.on_time, figures.ticks_seen));
-                let d = crate::run_checks::deliveries(&log, ticks_run);
+                let d = crate::run_checks::deliveries(&log, ticks_run, &args.processes());
                 let lags = crate::run_checks::median_lags(&figures.lag_ns);
                 let last = crate::run_checks::last_health(&log);
                 failures.extend(crate::run_checks::fell_behind(

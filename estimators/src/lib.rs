@@ -60,11 +60,31 @@ fn build_seeded(scenario: &Scenario, seed: u64) -> Box<dyn ThermalEstimator> {
 /// particles are generated around the aircraft at its first measurement (the paper's
 /// IV.E) — when the trigger fires unless its latest estimate is trusted
 /// (`filter.lock_trust`) and the aircraft is within [`RESTART_NEAR_M`] or its r2 of it.
+///
+/// A gap of more than `filter.reset_gap_s` between measurements also starts a fresh
+/// estimator (counted in [`Estimator::gap_resets`]): it holds its last estimate while
+/// nothing comes, and does not resume from a belief the air has left behind.
 #[derive(Debug)]
 pub struct Estimator {
     kind: EstimatorKind,
     inner: Box<dyn ThermalEstimator>,
     restart: Option<Restart>,
+    gap: GapReset,
+}
+
+/// The restart after a gap in the measurements.
+#[derive(Debug)]
+struct GapReset {
+    scenario: Scenario,
+    /// `filter.reset_gap_s`, ns.
+    gap_ns: u64,
+    last_ns: Option<u64>,
+    resets: u64,
+    /// Rejected measurements of the estimators replaced.
+    rejected_before: u64,
+    /// Estimates published before the last reset (the topic's sequence runs on).
+    seq_offset: u64,
+    published: u64,
 }
 
 /// A trigger near a trusted estimate (closer than this or its r2) does not restart it, m.
@@ -84,6 +104,11 @@ struct Restart {
 }
 
 impl Estimator {
+    /// Times the estimator was started afresh after a gap in the measurements.
+    pub fn gap_resets(&self) -> u64 {
+        self.gap.resets
+    }
+
     /// Times the estimator was restarted by the lift trigger.
     pub fn restarts(&self) -> u64 {
         self.restart.as_ref().map_or(0, |r| r.restarts)
@@ -121,10 +146,20 @@ impl Component for Estimator {
             rejected_before: 0,
             published: 0,
         });
+        let gap = GapReset {
+            scenario: scenario.clone(),
+            gap_ns: (scenario.filter.reset_gap_s * 1e9).min(u64::MAX as f64) as u64,
+            last_ns: None,
+            resets: 0,
+            rejected_before: 0,
+            seq_offset: 0,
+            published: 0,
+        };
         Ok(Self {
             kind: scenario.filter.kind,
             inner: build(scenario),
             restart,
+            gap,
         })
     }
     /// Called only with both inputs does it reach the estimator; `tick` is not read
@@ -137,6 +172,24 @@ impl Component for Estimator {
         let (Some(e), Some(n)) = (energy, nav) else {
             return None;
         };
+        let t_ns = e.header.sim_time_ns;
+        let g = &mut self.gap;
+        if g.last_ns
+            .is_some_and(|last| t_ns > last.saturating_add(g.gap_ns))
+        {
+            g.resets += 1;
+            g.rejected_before += self.inner.rejected_measurements();
+            g.seq_offset = g.published;
+            let seed = streams::derive_seed(
+                streams::derive_seed(g.scenario.seed, streams::FILTER),
+                u64::MAX - g.resets,
+            );
+            self.inner = build_seeded(&g.scenario, seed);
+            if let Some(r) = &mut self.restart {
+                r.last = None;
+            }
+        }
+        g.last_ns = Some(g.last_ns.map_or(t_ns, |l| l.max(t_ns)));
         if let Some(r) = &mut self.restart
             && r.trigger.update(e.netto_mps, e.header.sim_time_ns) == TriggerEvent::Fired
         {
@@ -161,6 +214,12 @@ impl Component for Estimator {
             }
         }
         let mut out = self.inner.handle(e, n);
+        if let Some(o) = &mut out {
+            if self.gap.resets > 0 {
+                o.header.seq += self.gap.seq_offset;
+            }
+            self.gap.published = o.header.seq + 1;
+        }
         if let (Some(r), Some(o)) = (&mut self.restart, &mut out) {
             o.header.seq = r.published;
             r.published += 1;
@@ -169,7 +228,9 @@ impl Component for Estimator {
         out
     }
     fn rejected_inputs(&self) -> u64 {
-        self.inner.rejected_measurements() + self.restart.as_ref().map_or(0, |r| r.rejected_before)
+        self.inner.rejected_measurements()
+            + self.restart.as_ref().map_or(0, |r| r.rejected_before)
+            + self.gap.rejected_before
     }
 }
 
@@ -218,6 +279,65 @@ mod tests {
             assert!(codes.iter().all(|c| *c == kind.code()), "{kind}: {codes:?}");
             assert_eq!(est.rejected_inputs(), 0, "{kind}");
         }
+    }
+
+    /// A level 12 m/s flight's measurement at tick `k` (50 Hz), 1 m/s of netto lift.
+    fn level_flight(k: u64) -> (Tick, EnergyRate, NavState) {
+        let t = k * 20_000_000;
+        let mut nav = NavState::default();
+        nav.header.sim_time_ns = t;
+        nav.header.tick = k;
+        nav.position_ned_m = [k as f64 * 0.24, 0.0, -300.0];
+        nav.velocity_ned_mps = [12.0, 0.0, 0.0];
+        let mut energy = EnergyRate {
+            header: nav.header,
+            source_time_ns: t,
+            airspeed_mps: 12.0,
+            netto_mps: 1.0,
+            ..Default::default()
+        };
+        energy.energy_rate_w = 2.5 * updraft_interfaces::physics::G_MPS2;
+        let tick = Tick {
+            index: k,
+            sim_time_ns: t,
+        };
+        (tick, energy, nav)
+    }
+
+    #[test]
+    fn a_gap_longer_than_reset_gap_starts_the_estimator_afresh() {
+        let mut s = Scenario::default();
+        s.filter.kind = EstimatorKind::Ekf;
+        let run = |est: &mut Estimator, ticks: std::ops::Range<u64>| -> Vec<ThermalEstimate> {
+            ticks
+                .filter_map(|k| {
+                    let (tick, e, n) = level_flight(k);
+                    est.step(tick, (Some(&e), Some(&n)))
+                })
+                .collect()
+        };
+        // 10 s, a 40 s gap (> the default 30 s), 10 s.
+        let mut est = Estimator::from_scenario(&s).unwrap();
+        let before = run(&mut est, 0..500);
+        let after = run(&mut est, 2500..3000);
+        assert_eq!(est.gap_resets(), 1);
+        // The topic's sequence runs on across the reset.
+        let seqs: Vec<u64> = before.iter().chain(&after).map(|e| e.header.seq).collect();
+        assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{seqs:?}");
+        // What follows the gap is a fresh estimator's answer to what follows the gap.
+        let fresh = run(&mut Estimator::from_scenario(&s).unwrap(), 2500..3000);
+        assert_eq!(fresh.len(), after.len());
+        for (a, f) in after.iter().zip(&fresh) {
+            assert_eq!(a.state_mean, f.state_mean);
+            assert_eq!(a.trust, f.trust);
+        }
+        // A gap of 20 s does not reset it, and then it answers otherwise.
+        let mut held = Estimator::from_scenario(&s).unwrap();
+        run(&mut held, 0..500);
+        let resumed = run(&mut held, 1500..2000);
+        assert_eq!(held.gap_resets(), 0);
+        let fresh = run(&mut Estimator::from_scenario(&s).unwrap(), 1500..2000);
+        assert_ne!(resumed[0].state_mean, fresh[0].state_mean);
     }
 
     #[test]

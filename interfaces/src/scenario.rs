@@ -762,6 +762,10 @@ pub struct FilterConfig {
     pub wstar_gamma_shape: f64,
     /// Trust at or above which the estimate counts as locked. Default 0.8.
     pub lock_trust: f64,
+    /// A gap between measurements longer than this (a lost telemetry link, a
+    /// logger's pause) starts the estimator afresh at the next measurement, s: the
+    /// thermal has moved on unseen. Default 30.
+    pub reset_gap_s: f64,
 }
 
 impl FilterConfig {
@@ -797,6 +801,7 @@ impl Default for FilterConfig {
             wstar_mean_mps: crate::physics::WSTAR_MEAN_MPS,
             wstar_gamma_shape: 8.0,
             lock_trust: 0.8,
+            reset_gap_s: 30.0,
         }
     }
 }
@@ -1441,6 +1446,7 @@ impl Scenario {
         c.gt("filter.wstar_mean_mps", p.wstar_mean_mps, 0.0);
         c.gt("filter.wstar_gamma_shape", p.wstar_gamma_shape, 0.0);
         c.within("filter.lock_trust", p.lock_trust, 0.0, 1.0);
+        c.gt("filter.reset_gap_s", p.reset_gap_s, 0.0);
 
         let g = &self.guidance;
         c.gt("guidance.grid_size_m", g.grid_size_m, 0.0);
