@@ -197,13 +197,14 @@ impl EventLoop {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| RuntimeError::Ipc(format!("cannot create a WaitSet: {e:?}")))?;
-        let guard = waitset
-            .attach_notification(&self.wake.listener)
-            .map_err(|e| RuntimeError::Ipc(format!("cannot attach the listener: {e:?}")))?;
-        let extra_guards = self
-            .extra
+        // The wake-up listener first, then those of `also_on`, each with its guard.
+        let listeners: Vec<_> = std::iter::once(&self.wake)
+            .chain(&self.extra)
+            .map(|w| &w.listener)
+            .collect();
+        let guards = listeners
             .iter()
-            .map(|w| waitset.attach_notification(&w.listener))
+            .map(|l| waitset.attach_notification(*l))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| RuntimeError::Ipc(format!("cannot attach a listener: {e:?}")))?;
         let mut flow = step(Wakeup::Start)?;
@@ -226,23 +227,11 @@ impl EventLoop {
             let r = waitset
                 .wait_and_process_once_with_timeout(
                     |id| {
-                        if id.has_event_from(&guard) {
+                        for (g, l) in guards.iter().zip(&listeners) {
                             // Consume every pending notification, or the WaitSet
                             // would report the listener ready again at once.
-                            if let Err(e) = self.wake.listener.try_wait(|ev| {
-                                notified = true;
-                                match ev.id.as_value() {
-                                    wake_id::READY => ready = true,
-                                    wake_id::SHUTDOWN => shutdown = true,
-                                    _ => {}
-                                }
-                            }) {
-                                listen_err = Some(e);
-                            }
-                        }
-                        for (g, w) in extra_guards.iter().zip(&self.extra) {
                             if id.has_event_from(g)
-                                && let Err(e) = w.listener.try_wait(|ev| {
+                                && let Err(e) = l.try_wait(|ev| {
                                     notified = true;
                                     match ev.id.as_value() {
                                         wake_id::READY => ready = true,
