@@ -148,19 +148,20 @@ pub fn fell_behind(
         })
         .collect();
     let tick_ms = 1e3 / scenario.clock.plant_hz;
+    // The component that adds the most lag, named with either failure below.
+    let culprit = match slowest(lags) {
+        Some((c, total, own)) => format!(
+            "{c} fell behind: it acknowledged a tick {total:.1} ms after the plant \
+             started it (p50; {own:.1} ms of that its own, a tick is {tick_ms:.1} ms); "
+        ),
+        None => String::new(),
+    };
     for h in health.values() {
         let got = h.ticks_handled.saturating_sub(h.missing_inputs);
         if h.ticks_handled == 0 || got as f64 / h.ticks_handled as f64 >= min_d {
             continue;
         }
         let name = ComponentId::from_code(h.component).map_or("unknown", ComponentId::name);
-        let culprit = match slowest(lags) {
-            Some((c, total, own)) => format!(
-                "{c} fell behind: it acknowledged a tick {total:.1} ms after the plant \
-                 started it (p50; {own:.1} ms of that its own, a tick is {tick_ms:.1} ms); "
-            ),
-            None => String::new(),
-        };
         out.push(format!(
             "{culprit}{name} had its inputs for {got} of {} ticks ({:.1} %, below \
              clock.min_delivered_fraction = {min_d}; {} missing, {} late)",
@@ -176,13 +177,6 @@ pub fn fell_behind(
         let f = on as f64 / seen as f64;
         let min = scenario.clock.min_on_time_fraction;
         if f < min {
-            let culprit = match slowest(lags) {
-                Some((c, total, own)) => format!(
-                    "{c} fell behind: it acknowledged a tick {total:.1} ms after the plant \
-                     started it (p50; {own:.1} ms of that its own, a tick is {tick_ms:.1} ms); "
-                ),
-                None => String::new(),
-            };
             out.push(format!(
                 "{culprit}{on} of {seen} plant ticks had every answer in time ({:.1} %, \
                  below clock.min_on_time_fraction = {min})",
