@@ -66,6 +66,20 @@ type SendFn = Box<dyn FnMut(&[u8]) -> std::io::Result<()> + Send>;
 /// bridge then finds the data at its next timed look, [`HELD_TICK_RECHECK`]).
 static WAKE_FAILURES: AtomicU64 = AtomicU64::new(0);
 
+/// Hands bytes read from the link to the bridge and wakes it; false once the bridge
+/// has gone (the reader thread then ends).
+fn forward(tx: &std::sync::mpsc::Sender<Rx>, waker: &Option<(Bus, Waker)>, bytes: &[u8]) -> bool {
+    let item = Rx::Bytes {
+        at: Instant::now(),
+        bytes: bytes.to_vec(),
+    };
+    if tx.send(item).is_err() {
+        return false;
+    }
+    wake(waker);
+    true
+}
+
 fn wake(waker: &Option<(Bus, Waker)>) {
     let ok = waker
         .as_ref()
@@ -176,14 +190,9 @@ fn open_link(
                                         out.set(udp_send(w, peer));
                                     }
                                 }
-                                let item = Rx::Bytes {
-                                    at: Instant::now(),
-                                    bytes: buf[..n].to_vec(),
-                                };
-                                if tx.send(item).is_err() {
+                                if !forward(&tx, &waker, &buf[..n]) {
                                     return;
                                 }
-                                wake(&waker);
                             }
                             // A udpout peer not listening yet: try again.
                             Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
@@ -244,14 +253,9 @@ fn open_link(
                                 return;
                             }
                             Ok(n) => {
-                                let item = Rx::Bytes {
-                                    at: Instant::now(),
-                                    bytes: buf[..n].to_vec(),
-                                };
-                                if tx.send(item).is_err() {
+                                if !forward(&tx, &waker, &buf[..n]) {
                                     return;
                                 }
-                                wake(&waker);
                             }
                             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                             Err(e) => {
