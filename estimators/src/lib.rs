@@ -68,6 +68,10 @@ fn build_seeded(scenario: &Scenario, seed: u64) -> Box<dyn ThermalEstimator> {
 pub struct Estimator {
     kind: EstimatorKind,
     inner: Box<dyn ThermalEstimator>,
+    /// What a fresh estimator is built from.
+    scenario: Scenario,
+    /// Rejected measurements of the estimators replaced.
+    rejected_before: u64,
     restart: Option<Restart>,
     gap: GapReset,
 }
@@ -75,13 +79,10 @@ pub struct Estimator {
 /// The restart after a gap in the measurements.
 #[derive(Debug)]
 struct GapReset {
-    scenario: Scenario,
     /// `filter.reset_gap_s`, ns.
     gap_ns: u64,
     last_ns: Option<u64>,
     resets: u64,
-    /// Rejected measurements of the estimators replaced.
-    rejected_before: u64,
     /// Estimates published before the last reset (the topic's sequence runs on).
     seq_offset: u64,
     published: u64,
@@ -93,17 +94,25 @@ pub const RESTART_NEAR_M: f64 = 150.0;
 /// The estimator's restart on the lift trigger.
 #[derive(Debug)]
 struct Restart {
-    scenario: Scenario,
     trigger: LiftTrigger,
     last: Option<ThermalEstimate>,
     restarts: u64,
-    /// Rejected measurements of the estimators replaced.
-    rejected_before: u64,
     /// Estimates published so far (the topic's sequence runs on across restarts).
     published: u64,
 }
 
 impl Estimator {
+    /// Replaces the estimator by a fresh one on the `stream`-th substream of the
+    /// filter's random stream (its rejected measurements kept in the count).
+    fn replace(&mut self, stream: u64) {
+        self.rejected_before += self.inner.rejected_measurements();
+        let seed = streams::derive_seed(
+            streams::derive_seed(self.scenario.seed, streams::FILTER),
+            stream,
+        );
+        self.inner = build_seeded(&self.scenario, seed);
+    }
+
     /// Times the estimator was started afresh after a gap in the measurements.
     pub fn gap_resets(&self) -> u64 {
         self.gap.resets
@@ -139,25 +148,23 @@ impl Component for Estimator {
     fn from_scenario(scenario: &Scenario) -> Result<Self, Self::Error> {
         let g = &scenario.guidance;
         let restart = (g.mode == GuidanceMode::Soar && g.soar.restart_estimator).then(|| Restart {
-            scenario: scenario.clone(),
             trigger: LiftTrigger::new(g.soar.trigger_mps, g.soar.trigger_s, g.soar.trigger_tau_s),
             last: None,
             restarts: 0,
-            rejected_before: 0,
             published: 0,
         });
         let gap = GapReset {
-            scenario: scenario.clone(),
             gap_ns: (scenario.filter.reset_gap_s * 1e9).min(u64::MAX as f64) as u64,
             last_ns: None,
             resets: 0,
-            rejected_before: 0,
             seq_offset: 0,
             published: 0,
         };
         Ok(Self {
             kind: scenario.filter.kind,
             inner: build(scenario),
+            scenario: scenario.clone(),
+            rejected_before: 0,
             restart,
             gap,
         })
@@ -174,43 +181,39 @@ impl Component for Estimator {
         };
         let t_ns = e.header.sim_time_ns;
         let g = &mut self.gap;
-        if g.last_ns
-            .is_some_and(|last| t_ns > last.saturating_add(g.gap_ns))
-        {
-            g.resets += 1;
-            g.rejected_before += self.inner.rejected_measurements();
-            g.seq_offset = g.published;
-            let seed = streams::derive_seed(
-                streams::derive_seed(g.scenario.seed, streams::FILTER),
-                u64::MAX - g.resets,
-            );
-            self.inner = build_seeded(&g.scenario, seed);
+        let gapped = g
+            .last_ns
+            .is_some_and(|last| t_ns > last.saturating_add(g.gap_ns));
+        g.last_ns = Some(g.last_ns.map_or(t_ns, |l| l.max(t_ns)));
+        if gapped {
+            self.gap.resets += 1;
+            self.gap.seq_offset = self.gap.published;
+            self.replace(u64::MAX - self.gap.resets);
             if let Some(r) = &mut self.restart {
                 r.last = None;
             }
         }
-        g.last_ns = Some(g.last_ns.map_or(t_ns, |l| l.max(t_ns)));
+        let lock_trust = self.scenario.filter.lock_trust;
+        let mut triggered = None;
         if let Some(r) = &mut self.restart
-            && r.trigger.update(e.netto_mps, e.header.sim_time_ns) == TriggerEvent::Fired
+            && r.trigger.update(e.netto_mps, t_ns) == TriggerEvent::Fired
         {
             let p = [n.position_ned_m[0], n.position_ned_m[1]];
             let near_trusted = r.last.is_some_and(|l| {
-                l.trust >= r.scenario.filter.lock_trust
+                l.trust >= lock_trust
                     && (l.state_mean[0] - p[0]).hypot(l.state_mean[1] - p[1])
                         < RESTART_NEAR_M.max(l.r2_m)
             });
             if !near_trusted && p.iter().all(|v| v.is_finite()) {
                 r.restarts += 1;
-                r.rejected_before += self.inner.rejected_measurements();
-                let seed = streams::derive_seed(
-                    streams::derive_seed(r.scenario.seed, streams::FILTER),
-                    r.restarts,
-                );
-                self.inner = build_seeded(&r.scenario, seed);
-                if let Some(f) = r.trigger.filtered_mps() {
-                    self.inner.on_lift_trigger(f);
-                }
                 r.last = None;
+                triggered = Some((r.restarts, r.trigger.filtered_mps()));
+            }
+        }
+        if let Some((stream, filtered)) = triggered {
+            self.replace(stream);
+            if let Some(f) = filtered {
+                self.inner.on_lift_trigger(f);
             }
         }
         let mut out = self.inner.handle(e, n);
@@ -228,9 +231,7 @@ impl Component for Estimator {
         out
     }
     fn rejected_inputs(&self) -> u64 {
-        self.inner.rejected_measurements()
-            + self.restart.as_ref().map_or(0, |r| r.rejected_before)
-            + self.gap.rejected_before
+        self.inner.rejected_measurements() + self.rejected_before
     }
 }
 
