@@ -83,9 +83,10 @@ pub struct RunArgs {
     pub json: bool,
     #[command(flatten)]
     pub mavlink: crate::mavlink_args::MavlinkArgs,
-    /// The whole bench with the MAVLink path in the loop: sim-plant speaks MAVLink as
-    /// a simulated autopilot over a local UDP pair to the mavlink-bridge, which takes
-    /// sensor-bridge's place.
+    /// The bench with the sensor path over MAVLink: sim-plant speaks MAVLink as a
+    /// simulated autopilot over a local UDP pair to the mavlink-bridge, which takes
+    /// sensor-bridge's place (the plant flies guidance's command from the bus; the
+    /// bridge's GUIDED commands are decoded and checked, not flown).
     #[arg(long, conflicts_with = "mavlink")]
     pub mavlink_loopback: bool,
     /// Replay a logged flight (IGC) in place of sim-plant and sensor-bridge: one
