@@ -29,8 +29,10 @@ pub struct MavlinkArgs {
     #[arg(long, value_name = "ADDRESS", value_parser = parse_address)]
     pub mavlink: Option<Address>,
     /// Send the guidance to the autopilot as GUIDED-mode commands (DO_REPOSITION to the
-    /// orbit centre or waypoint, DO_CHANGE_SPEED), rate-limited to one of each per
-    /// second; without this flag only estimates are sent (NAMED_VALUE_FLOAT).
+    /// orbit centre with its radius, clockwise, or 200 m beyond a pass's waypoint;
+    /// DO_CHANGE_SPEED), rate-limited to one of each per second; without this flag
+    /// only estimates are sent (NAMED_VALUE_FLOAT). In the loopback the simulated
+    /// autopilot flies them.
     #[arg(long)]
     pub mavlink_command: bool,
     /// The autopilot's MAVLink system id [default: the first autopilot heard].

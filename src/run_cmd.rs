@@ -83,10 +83,12 @@ pub struct RunArgs {
     pub json: bool,
     #[command(flatten)]
     pub mavlink: crate::mavlink_args::MavlinkArgs,
-    /// The bench with the sensor path over MAVLink: sim-plant speaks MAVLink as a
-    /// simulated autopilot over a local UDP pair to the mavlink-bridge, which takes
-    /// sensor-bridge's place (the plant flies guidance's command from the bus; the
-    /// bridge's GUIDED commands are decoded and checked, not flown).
+    /// The bench with the MAVLink path in the loop: sim-plant speaks MAVLink as a
+    /// simulated ArduPlane over a local UDP pair to the mavlink-bridge, which takes
+    /// sensor-bridge's place. With --mavlink-command the autopilot enters GUIDED at the
+    /// bridge's first reposition and flies its commands (its own L1 loiter about each
+    /// point); without it, it stays in AUTO and flies the bench's guidance (the sensor
+    /// path alone over MAVLink), and says so.
     #[arg(long, conflicts_with = "mavlink")]
     pub mavlink_loopback: bool,
     /// Replay a logged flight (IGC) in place of sim-plant and sensor-bridge: one

@@ -2,22 +2,43 @@
 //! (sim-plant's simulated autopilot → UDP → mavlink-bridge in sensor-bridge's place)
 //! against the direct bench on the same scenario and seed.
 //!
-//! The plant flies the same commands (guidance's, on the bus, `d` ticks later), so the
-//! flights agree; what differs is MAVLink's quantisation of the sensor data: `f32`
-//! fields, and power as SYS_STATUS millivolts × centiamperes (12.6 V × 5 mA =
-//! 0.063 W at most). Every tick's Ėa must agree to that bound, the flight path to
-//! float precision; the commands the bridge sends must all be valid GUIDED commands.
+//! Without `--mavlink-command` the simulated autopilot stays in AUTO and flies the
+//! bench's guidance (on the bus, `d` ticks later), so the flights agree; what differs
+//! is MAVLink's quantisation of the sensor data: `f32` fields, and power as SYS_STATUS
+//! millivolts × centiamperes (12.6 V × 5 mA = 0.063 W at most). Every tick's Ėa must
+//! agree to that bound, the flight path to float precision.
+//!
+//! With it, the bridge's GUIDED commands are flown: the autopilot's L1 loiter about
+//! each reposition, so the flight differs from the direct bench's; it must fly the
+//! passes through guidance's waypoints, converge as well, and be deterministic.
 
 mod common;
 
 use std::collections::BTreeMap;
 
 use updraft_flight_recorder::FlightLog;
-use updraft_interfaces::{EnergyRate, NavState, PlantTruth, ThermalEstimate};
+use updraft_interfaces::{EnergyRate, GuidanceCommand, NavState, PlantTruth, ThermalEstimate};
 
 /// The largest Ėa difference MAVLink's power quantisation allows, W (half a
 /// centiampere at 12.6 V, plus `f32` rounding of the other terms).
 const ENERGY_RATE_TOLERANCE_W: f64 = 0.0635;
+
+/// A count from the simulated autopilot's report on standard error.
+fn autopilot_count(err: &str, what: &str) -> u64 {
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("sim-plant: simulated autopilot received"))
+        .unwrap_or_else(|| panic!("no autopilot report in:\n{err}"));
+    let i = line
+        .find(what)
+        .unwrap_or_else(|| panic!("{what} in {line}"));
+    line[..i]
+        .split_whitespace()
+        .last()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
 
 fn scratch(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join("updraft-mavlink-tests");
@@ -50,7 +71,7 @@ fn run(tag: &str, extra: &[&str]) -> (FlightLog, String, std::path::PathBuf) {
 #[test]
 fn the_loopback_matches_the_direct_bench_to_mavlink_precision() {
     let (direct, _, f1) = run("direct", &[]);
-    let (lb, err, f2) = run("loopback", &["--mavlink-loopback", "--mavlink-command"]);
+    let (lb, err, f2) = run("loopback", &["--mavlink-loopback"]);
     assert!(direct.is_complete() && lb.is_complete());
     assert_eq!(lb.losses().map(|l| l.total().lost), Ok(0));
 
@@ -100,33 +121,108 @@ fn the_loopback_matches_the_direct_bench_to_mavlink_precision() {
         lb.read_all::<ThermalEstimate>().messages.len()
     );
 
-    // What the bridge sent the simulated autopilot decoded, and every command was valid.
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("sim-plant: simulated autopilot received"))
-        .unwrap_or_else(|| panic!("no autopilot report in:\n{err}"));
-    let count = |what: &str| -> u64 {
-        let i = line
-            .find(what)
-            .unwrap_or_else(|| panic!("{what} in {line}"));
-        line[..i]
-            .split_whitespace()
-            .last()
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
-    assert!(count(" GUIDED repositions") >= 10, "{line}");
-    assert!(count(" speed changes") >= 1, "{line}");
-    assert_eq!(count(" invalid commands"), 0, "{line}");
-    assert_eq!(count(" refused packets"), 0, "{line}");
+    // Without the operator's flag no command went out and the autopilot said it stayed
+    // in AUTO; what the bridge sent decoded.
+    let count = |what: &str| autopilot_count(&err, what);
+    assert_eq!(count(" GUIDED repositions"), 0, "{err}");
+    assert_eq!(count(" invalid commands"), 0);
+    assert_eq!(count(" refused packets"), 0);
+    assert!(
+        err.contains("sim-plant: simulated autopilot stayed in AUTO"),
+        "{err}"
+    );
     // Six values per estimate, all but the last few (sent after the plant finished).
-    assert!(count(" estimate values") >= 6 * 290, "{line}");
+    assert!(count(" estimate values") >= 6 * 290, "{err}");
     assert!(
         err.contains("mavlink-bridge: telemetry-in to estimate-out"),
         "{err}"
     );
     for f in [f1, f2] {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+#[test]
+fn the_loopback_flies_the_bridges_guided_commands() {
+    let flags = ["--mavlink-loopback", "--mavlink-command"];
+    let (direct, _, f0) = run("guided-direct", &[]);
+    let (a, err, f1) = run("guided-a", &flags);
+    let (b, _, f2) = run("guided-b", &flags);
+    assert!(a.is_complete() && b.is_complete());
+    assert_eq!(a.losses().map(|l| l.total().lost), Ok(0));
+
+    // The autopilot switched to GUIDED at the first reposition and flew them.
+    let count = |what: &str| autopilot_count(&err, what);
+    assert!(count(" GUIDED repositions") >= 30, "{err}");
+    assert!(count(" speed changes") >= 1);
+    assert_eq!(count(" invalid commands"), 0);
+    assert_eq!(count(" refused outside GUIDED"), 0);
+    assert_eq!(count(" refused packets"), 0);
+    assert_eq!(count(" command markers late"), 0);
+    assert!(
+        err.contains("sim-plant: simulated autopilot flew GUIDED from 0."),
+        "{err}"
+    );
+
+    // Lockstep: the same flight twice, message for message.
+    let ta = a.read_all::<PlantTruth>().messages;
+    let tb = b.read_all::<PlantTruth>().messages;
+    assert_eq!(ta.len(), 3001);
+    assert_eq!(ta, tb);
+
+    // Another flight than the direct bench's (the autopilot's L1 navigation, not
+    // guidance's bank demands)...
+    let td = direct.read_all::<PlantTruth>().messages;
+    let apart = ta
+        .iter()
+        .zip(&td)
+        .map(|(x, y)| {
+            (x.position_ned_m[0] - y.position_ned_m[0])
+                .hypot(x.position_ned_m[1] - y.position_ned_m[1])
+        })
+        .fold(0.0, f64::max);
+    assert!(apart > 20.0, "the flights never parted: {apart} m");
+    // ...that flies guidance's passes: most waypoints (they move with the drifting
+    // thermal; a new one is a jump) are reached, within guidance's 10 m waypoint
+    // radius, before guidance's 30 s timeout replaces them.
+    let cmds = a.read_all::<GuidanceCommand>().messages;
+    let mut spans: Vec<Vec<&GuidanceCommand>> = Vec::new();
+    for c in &cmds {
+        let jump = spans.last().and_then(|s| s.last()).is_none_or(|p| {
+            (p.target_ne_m[0] - c.target_ne_m[0]).hypot(p.target_ne_m[1] - c.target_ne_m[1]) > 2.0
+        });
+        if jump {
+            spans.push(Vec::new());
+        }
+        spans.last_mut().unwrap().push(c);
+    }
+    // Whole spans only (the first starts at tick 0, the last is cut by the end).
+    let whole = &spans[1..spans.len() - 1];
+    assert!(whole.len() >= 4, "{} waypoints", whole.len());
+    let reached = whole
+        .iter()
+        .filter(|span| {
+            span.iter().any(|c| {
+                let t = &ta[c.header.tick as usize];
+                (t.position_ned_m[0] - c.target_ne_m[0])
+                    .hypot(t.position_ned_m[1] - c.target_ne_m[1])
+                    < 12.0
+            })
+        })
+        .count();
+    assert!(
+        reached * 10 >= whole.len() * 7,
+        "{reached} of {} waypoints flown through",
+        whole.len()
+    );
+    // And the estimator converges as on the direct bench.
+    let est = a.read_all::<ThermalEstimate>().messages;
+    let last = est.last().unwrap();
+    let t = ta.last().unwrap();
+    let th = &t.thermals[t.nearest_thermal as usize];
+    let err_m = (last.state_mean[0] - th.x_m).hypot(last.state_mean[1] - th.y_m);
+    assert!(err_m < 10.0, "final localization error {err_m} m");
+    for f in [f0, f1, f2] {
         let _ = std::fs::remove_file(f);
     }
 }

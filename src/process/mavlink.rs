@@ -366,6 +366,12 @@ struct BridgeShell {
     shown_unknown: u64,
     shown_v1: bool,
     failed: Option<String>,
+    /// The lockstep clock (the loopback then orders commands and telemetry).
+    lockstep: bool,
+    /// Guidance's commands handled: up to this tick (exclusive).
+    commands_through: u64,
+    /// Lockstep loopback: waiting for guidance's command before tick `.0` since `.1`.
+    command_wait: Option<(u64, Instant)>,
 }
 
 impl BridgeShell {
@@ -490,6 +496,54 @@ impl BridgeShell {
         Ok(())
     }
 
+    /// Guidance's commands to the autopilot (GUIDED commands when allowed; the core
+    /// decides), rate-limited on the telemetry's time. Loopback: each tick's commands
+    /// are followed by the tick marker the simulated autopilot waits for.
+    fn handle_commands(&mut self) -> Result<(), RuntimeError> {
+        self.command_in.drain()?;
+        let tel = self.core.telemetry_time_ns().unwrap_or(0);
+        while let Some(c) = self.command_in.queue().pop_front() {
+            self.core.command(tel, &c);
+            if !self.live {
+                self.core.tick_marker(c.header.sim_time_ns);
+            }
+            self.commands_through = self.commands_through.max(c.header.tick + 1);
+        }
+        self.flush();
+        Ok(())
+    }
+
+    /// Lockstep loopback: whether tick `self.next`'s telemetry may be fed, i.e.
+    /// guidance's command of the tick before has been turned into MAVLink (so the
+    /// commands are made from the telemetry of their own tick, whatever the
+    /// scheduling). A command that does not come within
+    /// [`LOOPBACK_TELEMETRY_TIMEOUT`] is not waited for (counted missing).
+    fn commands_caught_up(&mut self) -> Result<bool, RuntimeError> {
+        if !self.lockstep || self.next == 0 || self.commands_through >= self.next {
+            return Ok(true);
+        }
+        self.handle_commands()?;
+        if self.commands_through >= self.next {
+            self.command_wait = None;
+            return Ok(true);
+        }
+        let since = match self.command_wait {
+            Some((k, t)) if k == self.next => t,
+            _ => {
+                let now = Instant::now();
+                self.command_wait = Some((self.next, now));
+                now
+            }
+        };
+        if since.elapsed() >= LOOPBACK_TELEMETRY_TIMEOUT {
+            self.counters.missing_inputs += 1;
+            self.commands_through = self.next;
+            self.command_wait = None;
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
     fn step_loopback(&mut self) -> Result<Flow, RuntimeError> {
         if let Some(a) = &mut self.plant_acks {
             let g = &mut self.gate;
@@ -498,6 +552,9 @@ impl BridgeShell {
         let mut handled = false;
         loop {
             if self.held.is_none() {
+                if !self.commands_caught_up()? {
+                    break;
+                }
                 match self.gate.take(self.next) {
                     GateState::Ready(acks) => {
                         self.held = Some((self.next, acks[0].header.sim_time_ns, Instant::now()))
@@ -634,17 +691,12 @@ impl BridgeShell {
                     .push(sent.saturating_duration_since(*rx).as_nanos() as f64);
             }
         }
-        self.command_in.drain()?;
-        let tel = self.core.telemetry_time_ns().unwrap_or(0);
-        while let Some(c) = self.command_in.queue().pop_front() {
-            self.core.command(tel, &c);
-        }
-        self.flush();
+        self.handle_commands()?;
         self.report_changes();
         if self.ended {
             return Ok(Flow::Done);
         }
-        let next = if self.held.is_some() {
+        let next = if self.held.is_some() || self.command_wait.is_some() {
             HELD_TICK_RECHECK
         } else {
             POLL_PERIOD
@@ -789,6 +841,9 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         shown_unknown: 0,
         shown_v1: false,
         failed: None,
+        lockstep: cfg.clock == updraft_runtime::ClockMode::Lockstep,
+        commands_through: 0,
+        command_wait: None,
         // The ack publishers last: their existence says this process is up.
         plant_ack: if live {
             Some(bus.ack_publisher(ComponentId::SimPlant)?)
@@ -837,15 +892,27 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
 }
 
 /// sim-plant's simulated autopilot (loopback): the sensor-bridge core on the plant's
-/// truth, its messages as MAVLink to the bridge over UDP, and a check of what comes
-/// back (see [`updraft_mavlink_bridge::autopilot`]).
+/// truth, its messages as MAVLink to the bridge over UDP, and the GUIDED commands that
+/// come back, flown (see [`updraft_mavlink_bridge::autopilot`]).
 pub struct AutopilotLink {
     sock: UdpSocket,
     sensors: updraft_sensor_bridge::SensorBridge,
     autopilot: SimAutopilot,
+    /// Its navigation state: the sensors' latest.
+    nav: Option<NavState>,
     send_failures: u64,
+    /// Lockstep: ticks whose commands' marker did not come in time.
+    missed_markers: u64,
+    /// Sim time GUIDED was entered, ns.
+    guided_since_ns: Option<u64>,
+    /// Datagrams received and not yet applied (lockstep: they wait for their tick).
+    inbox: VecDeque<Vec<u8>>,
     buf: Vec<u8>,
 }
+
+/// Lockstep loopback: how long the simulated autopilot waits for the companion's
+/// marker of the guidance tick whose commands act now.
+pub const COMMAND_MARKER_TIMEOUT: Duration = Duration::from_secs(1);
 
 impl AutopilotLink {
     /// `address`: `udpout:HOST:PORT`, the bridge's `udpin`.
@@ -865,11 +932,19 @@ impl AutopilotLink {
             .and_then(|s| s.connect(to).map(|_| s))
             .and_then(|s| s.set_nonblocking(true).map(|_| s))
             .map_err(|e| RuntimeError::Config(format!("sim-plant: {address}: {e}")))?;
+        eprintln!(
+            "sim-plant: simulated autopilot in AUTO: it flies the bench's guidance until a \
+             GUIDED reposition comes (run with --mavlink-command to send them)"
+        );
         Ok(Self {
             sock,
             sensors: updraft_interfaces::component::build(scenario),
-            autopilot: SimAutopilot::new(scenario.aircraft.max_power_w),
+            autopilot: SimAutopilot::new(&scenario.aircraft),
+            nav: None,
             send_failures: 0,
+            missed_markers: 0,
+            guided_since_ns: None,
+            inbox: VecDeque::new(),
             buf: vec![0u8; 65536],
         })
     }
@@ -877,38 +952,128 @@ impl AutopilotLink {
     /// Sends the telemetry of the tick of `truth` and reads what came back.
     pub fn tick(&mut self, truth: &updraft_interfaces::PlantTruth) {
         let out = self.sensors.step(truth);
+        if let Some(n) = out.nav {
+            self.nav = Some(n);
+        }
         let bytes =
             self.autopilot
                 .telemetry(truth.header.sim_time_ns, out.nav.as_ref(), out.air.as_ref());
         if self.sock.send(&bytes).is_err() {
             self.send_failures += 1;
         }
-        self.drain();
+        self.receive_into_inbox();
     }
 
-    fn drain(&mut self) {
+    /// The command the plant flies at tick `tick_time_ns`: in GUIDED the autopilot's
+    /// own (its L1 loiter about the companion's target), in AUTO `bus`, the bench's
+    /// guidance. `lockstep`: first waits for the companion's marker of `bus`'s tick,
+    /// so the commands made from that tick act now whatever the scheduling.
+    pub fn command(
+        &mut self,
+        tick_time_ns: u64,
+        bus: Option<GuidanceCommand>,
+        lockstep: bool,
+    ) -> Option<GuidanceCommand> {
+        if !lockstep {
+            self.drain();
+        } else if let Some(c) = &bus {
+            self.await_marker(c.header.sim_time_ns);
+        }
+        let demand = self.nav.as_ref().and_then(|n| self.autopilot.fly(n));
+        let Some(d) = demand else {
+            return bus;
+        };
+        if self.guided_since_ns.is_none() {
+            self.guided_since_ns = Some(tick_time_ns);
+            eprintln!(
+                "sim-plant: simulated autopilot in GUIDED at {:.2} s: it flies the companion's \
+                 repositions (L1 loiter)",
+                tick_time_ns as f64 * 1e-9
+            );
+        }
+        Some(GuidanceCommand {
+            bank_cmd_rad: d.bank_rad,
+            airspeed_cmd_mps: d.airspeed_mps,
+            ..bus.unwrap_or_default()
+        })
+    }
+
+    /// Lockstep: applies what the companion sent, in order, up to its SYSTEM_TIME
+    /// marker of `sim_time_ns` (waiting for it up to [`COMMAND_MARKER_TIMEOUT`]);
+    /// whatever came after it waits for its own tick.
+    fn await_marker(&mut self, sim_time_ns: u64) {
+        let want = updraft_mavlink_bridge::autopilot::boot_ms(sim_time_ns);
+        let reached = |a: &SimAutopilot| a.companion_time_ms().is_some_and(|t| t >= want);
+        let mut deadline = None;
+        while !reached(&self.autopilot) {
+            if let Some(b) = self.inbox.pop_front() {
+                self.autopilot.receive(&b);
+                continue;
+            }
+            self.receive_into_inbox();
+            if !self.inbox.is_empty() {
+                continue;
+            }
+            let d = *deadline.get_or_insert_with(|| Instant::now() + COMMAND_MARKER_TIMEOUT);
+            let left = d.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                self.missed_markers += 1;
+                return;
+            }
+            // Nothing queued: block for the next datagram, up to the deadline.
+            let _ = self.sock.set_nonblocking(false);
+            let _ = self.sock.set_read_timeout(Some(left));
+            if let Ok(n) = self.sock.recv(&mut self.buf) {
+                self.inbox.push_back(self.buf[..n].to_vec());
+            }
+            let _ = self.sock.set_nonblocking(true);
+        }
+    }
+
+    /// Queues every datagram waiting on the socket.
+    fn receive_into_inbox(&mut self) {
         while let Ok(n) = self.sock.recv(&mut self.buf) {
-            let b = self.buf[..n].to_vec();
+            self.inbox.push_back(self.buf[..n].to_vec());
+        }
+    }
+
+    /// Applies everything received (realtime, and the summary at the end).
+    fn drain(&mut self) {
+        self.receive_into_inbox();
+        while let Some(b) = self.inbox.pop_front() {
             self.autopilot.receive(&b);
         }
     }
 
-    /// Prints what the simulated autopilot received.
+    /// Prints what the simulated autopilot received and flew.
     pub fn print_summary(&mut self) {
         self.drain();
         let l = self.autopilot.log();
         eprintln!(
             "sim-plant: simulated autopilot received {} heartbeats, {} GUIDED repositions, \
              {} speed changes, {} stream requests, {} estimate values; {} invalid commands, \
-             {} refused packets; {} telemetry datagrams not sent",
+             {} refused outside GUIDED, {} refused packets; {} telemetry datagrams not sent; \
+             {} command markers late",
             l.heartbeats,
             l.repositions,
             l.speed_changes,
             l.stream_requests,
             l.named_values,
             l.invalid_commands,
+            l.refused_not_guided,
             l.refused_packets,
-            self.send_failures
+            self.send_failures,
+            self.missed_markers
         );
+        match self.guided_since_ns {
+            Some(t) => eprintln!(
+                "sim-plant: simulated autopilot flew GUIDED from {:.2} s",
+                t as f64 * 1e-9
+            ),
+            None => eprintln!(
+                "sim-plant: simulated autopilot stayed in AUTO (no GUIDED reposition): it \
+                 flew the bench's guidance"
+            ),
+        }
     }
 }

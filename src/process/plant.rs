@@ -163,7 +163,12 @@ impl PlantShell {
     /// Runs tick `self.next`.
     fn tick(&mut self, lateness_ns: u64, on_time: bool) -> Result<(), RuntimeError> {
         let k = self.next;
-        let command = self.command_for(k)?;
+        let mut command = self.command_for(k)?;
+        if let Some(a) = &mut self.autopilot {
+            // Loopback: the simulated autopilot flies its GUIDED target, else the bus's.
+            let t_ns = (k as f64 * 1e9 / self.plant_hz).round() as u64;
+            command = a.command(t_ns, command, self.clock == ClockMode::Lockstep);
+        }
         let mut published = TopicCounts::default();
         let (sim_time_ns, truth) = match &mut self.world {
             World::Sim(core) => {

@@ -6,10 +6,27 @@
 //! sensor-bridge core's output, so the scenario's noise, latency and dropouts apply as
 //! on the direct bench) as the messages the bridge reads (see [`crate::bridge`]),
 //! ending with SYSTEM_TIME (the tick marker: the bridge handles tick `k` once it has
-//! seen it), and a HEARTBEAT once a second. Quantisation is MAVLink's: `f32` fields,
-//! power as SYS_STATUS millivolts × centiamperes. It decodes what the companion sends:
-//! GUIDED-mode commands are checked field by field and counted valid or invalid;
-//! NAMED_VALUE_FLOAT estimates are counted.
+//! seen it), and a HEARTBEAT once a second (custom mode AUTO, or GUIDED once a
+//! reposition has been accepted). Quantisation is MAVLink's: `f32` fields, power as
+//! SYS_STATUS millivolts × centiamperes.
+//!
+//! It flies what the companion sends as ArduPlane does in GUIDED mode
+//! (`GCS_MAVLINK_Plane::handle_command_int_do_reposition`, `ModeGuided`):
+//! `MAV_CMD_DO_REPOSITION` (COMMAND_INT, global frame) with the change-mode flag (or
+//! while already GUIDED) switches to GUIDED and loiters about the point, param3 > 0 its
+//! radius (kept until another positive one; entering GUIDED resets it to
+//! [`WP_LOITER_RAD_M`]), param4 non-zero counter-clockwise, else clockwise; without the
+//! flag outside GUIDED it is refused (MAV_RESULT_FAILED) and counted.
+//! `MAV_CMD_DO_CHANGE_SPEED` sets the airspeed demand. Its navigation is the L1 loiter
+//! ([`crate::l1`]) on its own navigation state (the tick's [`NavState`]): [`SimAutopilot::fly`]
+//! gives the bank and airspeed demands for the plant. Until a reposition is accepted it
+//! is in AUTO and flies its own plan: the bench's guidance (`fly` returns `None`). The
+//! altitude of a reposition is checked, not flown: the plant's own power loop holds
+//! `aircraft.hold_altitude_m`, as on the direct bench. Commands with a NaN, an
+//! out-of-range field, the wrong target or frame are refused and counted;
+//! NAMED_VALUE_FLOAT estimates are counted. The companion's SYSTEM_TIME, sent after
+//! the commands of each guidance tick in the loopback, is its tick marker
+//! ([`SimAutopilot::companion_time_ms`]).
 
 use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{
@@ -22,6 +39,13 @@ use updraft_interfaces::{AirData, NavState};
 
 use crate::frame::{FrameParser, encode};
 use crate::geo::LatLon;
+use crate::l1::{L1Loiter, WP_LOITER_RAD_M, bank_for_accel};
+
+/// ArduPlane's custom mode numbers in HEARTBEAT.
+pub mod plane_mode {
+    pub const AUTO: u32 = 10;
+    pub const GUIDED: u32 = 15;
+}
 
 /// The simulated autopilot's system id.
 pub const SYSTEM_ID: u8 = 1;
@@ -45,28 +69,58 @@ pub struct AutopilotLog {
     pub named_values: u64,
     /// Commands with a NaN, an out-of-range field, the wrong target or frame.
     pub invalid_commands: u64,
+    /// Valid repositions refused outside GUIDED without the change-mode flag.
+    pub refused_not_guided: u64,
     /// Packets refused by the framing check.
     pub refused_packets: u64,
 }
 
-/// The last reposition received: where, how, and the airspeed demanded.
+/// The GUIDED target: the loiter point (the autopilot's local north/east, m), the
+/// radius commanded (param3; 0: none, [`WP_LOITER_RAD_M`] is flown), the direction and
+/// the airspeed demanded (DO_CHANGE_SPEED).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GuidedTarget {
     pub north_m: f64,
     pub east_m: f64,
     pub radius_m: f64,
+    pub counter_clockwise: bool,
     pub airspeed_mps: Option<f64>,
 }
 
+impl GuidedTarget {
+    /// The radius flown, m (ArduPlane's `update_loiter`: ≤ 1 m is WP_LOITER_RAD).
+    pub fn loiter_radius_m(&self) -> f64 {
+        if self.radius_m <= 1.0 {
+            WP_LOITER_RAD_M
+        } else {
+            self.radius_m
+        }
+    }
+}
+
+/// The demands of the autopilot's navigation for the plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Demand {
+    pub bank_rad: f64,
+    pub airspeed_mps: f64,
+}
+
 /// The simulated autopilot.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SimAutopilot {
     seq: u8,
     last_heartbeat_ms: Option<u64>,
     max_power_w: f64,
+    max_bank_rad: f64,
+    cruise_airspeed_mps: f64,
     parser: FrameParser,
     log: AutopilotLog,
+    /// In GUIDED (a reposition accepted), its target.
     target: Option<GuidedTarget>,
+    /// The airspeed demanded by DO_CHANGE_SPEED (kept across modes).
+    airspeed_mps: Option<f64>,
+    l1: L1Loiter,
+    companion_time_ms: Option<u32>,
 }
 
 /// The autopilot's `time_boot_ms` of a sim time.
@@ -75,12 +129,61 @@ pub fn boot_ms(sim_time_ns: u64) -> u32 {
 }
 
 impl SimAutopilot {
-    /// `max_power_w`: the aircraft's, for VFR_HUD's throttle percentage.
-    pub fn new(max_power_w: f64) -> Self {
+    /// From the scenario's aircraft: its power (VFR_HUD's throttle percentage), bank
+    /// limit and cruise airspeed (the airspeed demand until DO_CHANGE_SPEED).
+    pub fn new(aircraft: &updraft_interfaces::AircraftConfig) -> Self {
         Self {
-            max_power_w,
-            ..Default::default()
+            seq: 0,
+            last_heartbeat_ms: None,
+            max_power_w: aircraft.max_power_w,
+            max_bank_rad: aircraft.max_bank_deg.to_radians(),
+            cruise_airspeed_mps: aircraft.cruise_airspeed_mps,
+            parser: FrameParser::new(),
+            log: AutopilotLog::default(),
+            target: None,
+            airspeed_mps: None,
+            l1: L1Loiter::default(),
+            companion_time_ms: None,
         }
+    }
+
+    /// Whether it is in GUIDED (a reposition accepted), else AUTO.
+    pub fn guided(&self) -> bool {
+        self.target.is_some()
+    }
+
+    /// The latest `time_boot_ms` of the companion's SYSTEM_TIME (its tick marker in the
+    /// loopback: the commands of guidance's tick at that time have all been sent).
+    pub fn companion_time_ms(&self) -> Option<u32> {
+        self.companion_time_ms
+    }
+
+    /// GUIDED: the bank and airspeed demands of the L1 loiter about the target, from
+    /// the autopilot's navigation state `nav`; `None` in AUTO (the plant flies its own
+    /// plan) or with a non-finite state.
+    pub fn fly(&mut self, nav: &NavState) -> Option<Demand> {
+        let t = self.target?;
+        let finite = nav
+            .position_ned_m
+            .iter()
+            .chain(&nav.velocity_ned_mps)
+            .chain(&nav.euler_rad)
+            .all(|v| v.is_finite());
+        if !finite {
+            return None;
+        }
+        let accel = self.l1.lateral_accel(
+            [nav.position_ned_m[0], nav.position_ned_m[1]],
+            [nav.velocity_ned_mps[0], nav.velocity_ned_mps[1]],
+            nav.euler_rad[2],
+            [t.north_m, t.east_m],
+            t.loiter_radius_m(),
+            if t.counter_clockwise { -1 } else { 1 },
+        );
+        Some(Demand {
+            bank_rad: bank_for_accel(accel, nav.euler_rad[1], self.max_bank_rad),
+            airspeed_mps: self.airspeed_mps.unwrap_or(self.cruise_airspeed_mps),
+        })
     }
 
     pub fn log(&self) -> AutopilotLog {
@@ -119,7 +222,11 @@ impl SimAutopilot {
             self.frame(
                 &mut out,
                 &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                    custom_mode: if self.target.is_some() { 15 } else { 10 }, // GUIDED / AUTO
+                    custom_mode: if self.guided() {
+                        plane_mode::GUIDED
+                    } else {
+                        plane_mode::AUTO
+                    },
                     mavtype: MavType::MAV_TYPE_FIXED_WING,
                     autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
                     base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -279,18 +386,28 @@ impl SimAutopilot {
                     && ll.lon_deg.abs() <= 180.0
                     && c.param3.abs() <= 2000.0
                     && (0.0..10_000.0).contains(&c.z);
-                if ok {
+                let change_mode = (c.param2 as i32) & 1 != 0;
+                if !ok {
+                    self.log.invalid_commands += 1;
+                } else if !change_mode && !self.guided() {
+                    self.log.refused_not_guided += 1;
+                } else {
                     let ne = ll.ne_from(HOME);
-                    let airspeed = self.target.and_then(|t| t.airspeed_mps);
+                    // Entering GUIDED resets the radius to WP_LOITER_RAD; a positive
+                    // param3 sets it, 0 keeps the last one.
+                    let kept = self.target.map_or(0.0, |t| t.radius_m);
                     self.target = Some(GuidedTarget {
                         north_m: ne[0],
                         east_m: ne[1],
-                        radius_m: f64::from(c.param3),
-                        airspeed_mps: airspeed,
+                        radius_m: if c.param3 > 0.0 {
+                            f64::from(c.param3)
+                        } else {
+                            kept
+                        },
+                        counter_clockwise: c.param4 != 0.0,
+                        airspeed_mps: self.airspeed_mps,
                     });
                     self.log.repositions += 1;
-                } else {
-                    self.log.invalid_commands += 1;
                 }
             }
             MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
@@ -299,12 +416,19 @@ impl SimAutopilot {
                     && (1.0..100.0).contains(&c.param2)
                 {
                     self.log.speed_changes += 1;
+                    self.airspeed_mps = Some(f64::from(c.param2));
                     if let Some(t) = &mut self.target {
-                        t.airspeed_mps = Some(f64::from(c.param2));
+                        t.airspeed_mps = self.airspeed_mps;
                     }
                 } else {
                     self.log.invalid_commands += 1;
                 }
+            }
+            MavMessage::SYSTEM_TIME(t) => {
+                self.companion_time_ms = Some(
+                    self.companion_time_ms
+                        .map_or(t.time_boot_ms, |m| m.max(t.time_boot_ms)),
+                );
             }
             MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
                 self.log.stream_requests += 1;

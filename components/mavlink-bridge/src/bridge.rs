@@ -24,9 +24,12 @@
 //! come; each estimate as NAMED_VALUE_FLOAT (as ArduPilot's soaring code reports its
 //! filter), and — only while the operator allows it and the link is up — the
 //! guidance's intent as GUIDED-mode commands: `MAV_CMD_DO_REPOSITION` (COMMAND_INT,
-//! relative altitude) to the orbit centre with its radius (positive: clockwise) or to
-//! the pass waypoint, and `MAV_CMD_DO_CHANGE_SPEED` for the airspeed, rate-limited and
-//! checked (no NaN, latitude/longitude/radius/speed in range) before they are sent.
+//! relative altitude, the change-mode flag) to the orbit centre with its radius
+//! (param3) and direction (param4 0: clockwise, guidance's), or for a pass to a point
+//! [`PASS_LEAD_M`] beyond the waypoint on the line from the aircraft (ArduPlane loiters
+//! about any GUIDED point: aiming beyond the waypoint makes it fly through it), and
+//! `MAV_CMD_DO_CHANGE_SPEED` for the airspeed, rate-limited and checked (no NaN,
+//! latitude/longitude/radius/speed in range) before they are sent.
 //!
 //! Link loss: no HEARTBEAT from the autopilot for [`BridgeConfig::heartbeat_timeout_ns`]
 //! stops commanding until one comes again.
@@ -37,6 +40,7 @@ use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{
     COMMAND_INT_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame,
     MavMessage, MavModeFlag, MavState, MavSysStatusSensor, MavType, NAMED_VALUE_FLOAT_DATA,
+    SYSTEM_TIME_DATA,
 };
 use updraft_interfaces::{
     AirData, GuidanceCommand, Header, NavState, Scenario, ThermalEstimate, guidance_code,
@@ -303,6 +307,12 @@ pub struct MavlinkBridge {
     last_speed: Option<(u64, f64)>,
 }
 
+/// A pass is commanded as a reposition this far beyond the waypoint, on the line from
+/// the aircraft through it, m: more than the default loiter radius (60 m) plus the
+/// distance at which the L1 loiter leaves its capture of the centre for the circle
+/// (≈ 50 m at 12 m/s), so the aircraft is still flying straight at the waypoint.
+pub const PASS_LEAD_M: f64 = 200.0;
+
 /// Largest loiter radius sent, m.
 pub const MAX_LOITER_RADIUS_M: f64 = 2000.0;
 /// Smallest loiter radius sent (0 is "the autopilot's default"), m.
@@ -316,6 +326,21 @@ pub fn flight_path_angle(theta: f64, alpha: f64, phi: f64) -> f64 {
     let b = sa * phi.cos();
     let amp = ca.hypot(b);
     (theta.sin() / amp).clamp(-1.0, 1.0).asin() - b.atan2(ca)
+}
+
+/// The reposition point of a pass: [`PASS_LEAD_M`] beyond the waypoint `wp` on the
+/// line from the aircraft at `pos` (north/east, m); the waypoint itself when the
+/// aircraft is on it.
+pub fn pass_point(pos: [f64; 2], wp: [f64; 2]) -> [f64; 2] {
+    let d = [wp[0] - pos[0], wp[1] - pos[1]];
+    let n = d[0].hypot(d[1]);
+    if n.is_nan() || n <= 1e-3 {
+        return wp;
+    }
+    [
+        wp[0] + d[0] / n * PASS_LEAD_M,
+        wp[1] + d[1] / n * PASS_LEAD_M,
+    ]
 }
 
 impl MavlinkBridge {
@@ -409,6 +434,18 @@ impl MavlinkBridge {
     pub fn has_reached(&self, tick_time_ns: u64) -> bool {
         self.telemetry_ns
             .is_some_and(|t| t >= tick_time_ns / 1_000_000 * 1_000_000)
+    }
+
+    /// Queues the loopback's tick marker: a SYSTEM_TIME stamped with guidance's tick
+    /// at `sim_time_ns`, sent once the commands of that tick are queued (the simulated
+    /// autopilot flies a tick's commands once it has seen the marker, so the lockstep
+    /// loopback is deterministic). Not sent to a live autopilot.
+    pub fn tick_marker(&mut self, sim_time_ns: u64) {
+        let time_boot_ms = self.boot_ms_of(sim_time_ns);
+        self.send(&MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+            time_unix_usec: 0,
+            time_boot_ms,
+        }));
     }
 
     /// Frames to send, in order (taken).
@@ -889,7 +926,11 @@ impl MavlinkBridge {
         } else {
             0.0 // passes: fly to the waypoint; the autopilot's default loiter there
         };
-        let target = c.target_ne_m;
+        let target = if c.mode == guidance_code::CENTRING {
+            c.target_ne_m
+        } else {
+            pass_point(att_pos, c.target_ne_m)
+        };
         let finite = target.iter().all(|v| v.is_finite()) && radius.is_finite();
         let radius_ok =
             radius == 0.0 || (MIN_LOITER_RADIUS_M..=MAX_LOITER_RADIUS_M).contains(&radius);

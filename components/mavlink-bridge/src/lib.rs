@@ -7,7 +7,9 @@
 //!   guidance commands and estimates out as MAVLink frames; link and bad-packet
 //!   accounting.
 //! - [`autopilot`]: the simulated autopilot of the loopback bench (the bench's sensor
-//!   messages as an ArduPlane would send them; what comes back checked).
+//!   messages as an ArduPlane would send them; the GUIDED commands that come back
+//!   checked and flown as ArduPlane flies them).
+//! - [`l1`]: its navigation, ArduPlane's L1 loiter.
 //! - [`address`]: the connection strings (`udpin:…`, `serial:DEVICE:BAUD`, …).
 //! - [`frame`]: MAVLink 1/2 framing with every refused packet counted.
 //! - [`geo`]: local north/east ↔ latitude/longitude.
@@ -19,6 +21,7 @@ pub mod autopilot;
 pub mod bridge;
 pub mod frame;
 pub mod geo;
+pub mod l1;
 
 pub use address::Address;
 pub use bridge::{

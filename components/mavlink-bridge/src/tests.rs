@@ -52,10 +52,7 @@ fn loopback() -> (MavlinkBridge, SimAutopilot) {
         live_clock: false,
         ..Default::default()
     };
-    (
-        MavlinkBridge::new(&s, cfg),
-        SimAutopilot::new(s.aircraft.max_power_w),
-    )
+    (MavlinkBridge::new(&s, cfg), SimAutopilot::new(&s.aircraft))
 }
 
 fn airframe(s: &Scenario) -> Airframe {
@@ -239,7 +236,7 @@ fn commanding() -> (MavlinkBridge, SimAutopilot) {
         ..Default::default()
     };
     let mut b = MavlinkBridge::new(&s, cfg);
-    let mut ap = SimAutopilot::new(250.0);
+    let mut ap = SimAutopilot::new(&Scenario::default().aircraft);
     b.receive(
         0,
         &ap.telemetry(0, Some(&nav(0, 0)), Some(&air(0, 0))),
@@ -375,7 +372,7 @@ fn link_loss_stops_commanding_until_heartbeats_return() {
 fn live_ticks_follow_the_attitude_clock_and_name_the_gaps() {
     let s = Scenario::default();
     let mut b = MavlinkBridge::new(&s, BridgeConfig::default());
-    let mut ap = SimAutopilot::new(250.0);
+    let mut ap = SimAutopilot::new(&Scenario::default().aircraft);
     for (k, t_ms) in [(0u64, 0u64), (1, 20), (3, 60), (4, 79)] {
         let t = t_ms * MS;
         b.receive(
@@ -417,7 +414,7 @@ fn the_stream_requests_and_heartbeat_go_out_until_telemetry_flows() {
     );
     b.receive(0, &hb, true);
     b.poll(0);
-    let mut ap = SimAutopilot::new(250.0);
+    let mut ap = SimAutopilot::new(&Scenario::default().aircraft);
     for f in b.take_outbox() {
         ap.receive(&f);
     }
@@ -443,4 +440,188 @@ fn the_flight_path_angle_inverts_the_pitch_of_coordinated_flight() {
     }
     // Wings level it is θ − α.
     assert!((crate::bridge::flight_path_angle(0.05, 0.09, 0.0) + 0.04).abs() < 1e-12);
+}
+
+/// A reposition as the companion sends it (COMMAND_INT, relative altitude) to local
+/// `ne` of the simulated autopilot's home, `param2` its flags, `param3` the radius,
+/// `param4` the direction.
+fn reposition(ne: [f64; 2], param2: f32, param3: f32, param4: f32) -> Vec<u8> {
+    use mavlink::dialects::ardupilotmega::{COMMAND_INT_DATA, MavFrame};
+    let (x, y) = autopilot::HOME.offset(ne[0], ne[1]).to_e7().unwrap();
+    encode(
+        MavHeader {
+            system_id: 1,
+            component_id: crate::bridge::COMPANION_COMPONENT_ID,
+            sequence: 0,
+        },
+        &MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            param1: -1.0,
+            param2,
+            param3,
+            param4,
+            x,
+            y,
+            z: 300.0,
+            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            target_system: 1,
+            target_component: 1,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            current: 0,
+            autocontinue: 0,
+        }),
+    )
+}
+
+/// Flies the autopilot's demands on a point mass at 12 m/s (bank to turn rate
+/// `g tan φ / V`, the bank lagging with 0.5 s) for `seconds` from `pos`, heading
+/// north; returns the track (position, heading) at 50 Hz.
+fn fly_kinematic(ap: &mut SimAutopilot, pos: [f64; 2], seconds: f64) -> Vec<([f64; 2], f64)> {
+    let dt = 0.02;
+    let (mut p, mut psi, mut phi) = (pos, 0.0f64, 0.0f64);
+    let mut track = Vec::new();
+    for k in 0..(seconds / dt) as u64 {
+        let va = 12.0;
+        let n = NavState {
+            header: Header {
+                sim_time_ns: k * 20 * MS,
+                tick: k,
+                seq: k,
+            },
+            position_ned_m: [p[0], p[1], -300.0],
+            velocity_ned_mps: [va * psi.cos(), va * psi.sin(), 0.0],
+            euler_rad: [phi, 0.03, psi],
+            body_rates_radps: [0.0; 3],
+        };
+        let d = ap.fly(&n).expect("GUIDED");
+        assert!(d.bank_rad.abs() <= 45f64.to_radians() + 1e-12);
+        assert_eq!(d.airspeed_mps, 12.0);
+        phi += (d.bank_rad - phi) * (1.0 - (-dt / 0.5f64).exp());
+        psi += G_MPS2 * phi.tan() / va * dt;
+        p = [p[0] + va * psi.cos() * dt, p[1] + va * psi.sin() * dt];
+        track.push((p, psi));
+    }
+    track
+}
+
+#[test]
+fn the_simulated_autopilot_enters_guided_and_takes_radius_and_direction_as_arduplane() {
+    let s = Scenario::default();
+    let mut ap = SimAutopilot::new(&s.aircraft);
+    let n = nav(0, 0);
+    // AUTO: it flies its own plan (the bench's guidance).
+    assert!(!ap.guided() && ap.fly(&n).is_none());
+    // Without the change-mode flag outside GUIDED: refused (MAV_RESULT_FAILED).
+    ap.receive(&reposition([100.0, 50.0], 0.0, 80.0, 0.0));
+    assert!(!ap.guided());
+    assert_eq!(ap.log().refused_not_guided, 1);
+    // With it: GUIDED, about the point, the radius param3, clockwise (param4 0).
+    ap.receive(&reposition([100.0, 50.0], 1.0, 80.0, 0.0));
+    let t = ap.target().unwrap();
+    assert!(ap.guided());
+    assert!((t.north_m - 100.0).abs() < 0.02 && (t.east_m - 50.0).abs() < 0.02);
+    assert_eq!((t.loiter_radius_m(), t.counter_clockwise), (80.0, false));
+    // Once GUIDED the flag is not needed; radius 0 keeps the last radius; param4 ≠ 0
+    // is counter-clockwise.
+    ap.receive(&reposition([-40.0, 10.0], 0.0, 0.0, 1.0));
+    let t = ap.target().unwrap();
+    assert_eq!((t.loiter_radius_m(), t.counter_clockwise), (80.0, true));
+    assert!((t.north_m + 40.0).abs() < 0.02);
+    // A fresh autopilot entering GUIDED with radius 0 flies WP_LOITER_RAD.
+    let mut fresh = SimAutopilot::new(&s.aircraft);
+    fresh.receive(&reposition([0.0, 0.0], 1.0, 0.0, 0.0));
+    assert_eq!(
+        fresh.target().unwrap().loiter_radius_m(),
+        crate::l1::WP_LOITER_RAD_M
+    );
+    assert!(fresh.fly(&n).is_some());
+    let l = ap.log();
+    assert_eq!((l.repositions, l.invalid_commands), (2, 0));
+    // The heartbeat says GUIDED (ArduPlane's custom mode 15).
+    let mut p = FrameParser::new();
+    let mut mode = None;
+    p.push_datagram(&ap.telemetry(0, None, None), |f| {
+        if let MavMessage::HEARTBEAT(h) = f.message {
+            mode = Some(h.custom_mode);
+        }
+    });
+    assert_eq!(mode, Some(autopilot::plane_mode::GUIDED));
+}
+
+#[test]
+fn the_l1_loiter_settles_on_the_commanded_circle_in_the_commanded_direction() {
+    let s = Scenario::default();
+    for (radius, param4, dir) in [(60.0f32, 0.0f32, 1.0f64), (45.0, 1.0, -1.0)] {
+        let mut ap = SimAutopilot::new(&s.aircraft);
+        let centre = [200.0, -120.0];
+        ap.receive(&reposition(centre, 1.0, radius, param4));
+        // From 400 m away, heading north.
+        let track = fly_kinematic(&mut ap, [-150.0, 0.0], 240.0);
+        let last_minute = &track[track.len() - 3000..];
+        let mut worst: f64 = 0.0;
+        let mut turned = 0.0;
+        for w in last_minute.windows(2) {
+            let (p, _) = w[1];
+            let r = (p[0] - centre[0]).hypot(p[1] - centre[1]);
+            worst = worst.max((r - f64::from(radius)).abs());
+            let a0 = (w[0].0[1] - centre[1]).atan2(w[0].0[0] - centre[0]);
+            let a1 = (p[1] - centre[1]).atan2(p[0] - centre[0]);
+            let mut da = a1 - a0;
+            if da > std::f64::consts::PI {
+                da -= std::f64::consts::TAU;
+            } else if da < -std::f64::consts::PI {
+                da += std::f64::consts::TAU;
+            }
+            turned += da;
+        }
+        assert!(worst < 3.0, "radius {radius}: off the circle by {worst} m");
+        // Clockwise seen from above in north/east axes is increasing bearing; a minute
+        // on the circle at 12 m/s turns 720 m / R rad.
+        let expected = 60.0 * 12.0 / f64::from(radius);
+        assert!(
+            (turned * dir - expected).abs() < 0.05 * expected,
+            "radius {radius}: turned {turned} rad, expected {expected}"
+        );
+    }
+}
+
+#[test]
+fn a_pass_is_aimed_beyond_the_waypoint_so_the_loiter_flies_through_it() {
+    let s = Scenario::default();
+    let pos = [-150.0, 0.0];
+    let wp = [-60.0, 70.0];
+    let p = crate::bridge::pass_point(pos, wp);
+    let along = [(wp[0] - pos[0]), (wp[1] - pos[1])];
+    let beyond = [(p[0] - wp[0]), (p[1] - wp[1])];
+    assert!((beyond[0].hypot(beyond[1]) - crate::bridge::PASS_LEAD_M).abs() < 1e-9);
+    assert!(
+        (along[0] * beyond[1] - along[1] * beyond[0]).abs() < 1e-6,
+        "on the line"
+    );
+    assert_eq!(crate::bridge::pass_point(wp, wp), wp);
+    // Flown by the L1 loiter from the aircraft, the pass comes within a few metres of
+    // the waypoint (the guidance's waypoint radius is 10 m).
+    let mut ap = SimAutopilot::new(&s.aircraft);
+    ap.receive(&reposition(p, 1.0, 0.0, 0.0));
+    let track = fly_kinematic(&mut ap, pos, 25.0);
+    let closest = track
+        .iter()
+        .map(|(q, _)| (q[0] - wp[0]).hypot(q[1] - wp[1]))
+        .fold(f64::INFINITY, f64::min);
+    assert!(closest < 10.0, "closest {closest} m");
+}
+
+#[test]
+fn the_loopback_tick_marker_reaches_the_simulated_autopilot_after_the_commands() {
+    let (mut b, mut ap) = commanding();
+    let _ = b.take_outbox();
+    b.command(S, &centring([40.0, -25.0], 55.0, 13.0));
+    b.tick_marker(S);
+    let frames = b.take_outbox();
+    for f in &frames[..frames.len() - 1] {
+        ap.receive(f);
+    }
+    assert_eq!(ap.companion_time_ms(), None);
+    assert!(ap.guided());
+    ap.receive(frames.last().unwrap());
+    assert_eq!(ap.companion_time_ms(), Some(autopilot::boot_ms(S)));
 }
