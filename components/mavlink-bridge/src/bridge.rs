@@ -454,8 +454,11 @@ impl MavlinkBridge {
     }
 
     /// Forgets the telemetry clock: the next ATTITUDE is tick 0 again (live mode,
-    /// while the bench is not up yet: nobody would take the ticks).
+    /// while the bench is not up yet: nobody would take the ticks), and the messages
+    /// sampled meanwhile (none was published: the topics' sequences start at 0).
     pub fn restart_clock(&mut self) {
+        self.nav_seq = 0;
+        self.air_seq = 0;
         self.boot_t0_ms = None;
         self.last_boot_ms = 0;
         self.t0_sim_ns = 0;

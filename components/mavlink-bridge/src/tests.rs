@@ -625,3 +625,34 @@ fn the_loopback_tick_marker_reaches_the_simulated_autopilot_after_the_commands()
     ap.receive(frames.last().unwrap());
     assert_eq!(ap.companion_time_ms(), Some(autopilot::boot_ms(S)));
 }
+
+#[test]
+fn telemetry_before_the_bench_is_up_leaves_no_gap_in_the_sequences() {
+    // An autopilot that streams from the start (ArduPilot's default SRn rates): the
+    // ticks sampled before the bench can take them are dropped with the clock, and
+    // the first published messages are number 0 (else the recorder counts them lost).
+    let s = Scenario::default();
+    let mut b = MavlinkBridge::new(&s, BridgeConfig::default());
+    let mut ap = SimAutopilot::new(&s.aircraft);
+    for k in 0..30u64 {
+        let t = k * 20 * MS;
+        b.receive(
+            t,
+            &ap.telemetry(t, Some(&nav(t, k)), Some(&air(t, k))),
+            true,
+        );
+    }
+    assert!(b.take_live_tick().is_some());
+    b.restart_clock();
+    assert!(b.take_live_tick().is_none());
+    let t = 30 * 20 * MS;
+    b.receive(
+        t,
+        &ap.telemetry(t, Some(&nav(t, 30)), Some(&air(t, 30))),
+        true,
+    );
+    let first = b.take_live_tick().unwrap();
+    assert_eq!(first.tick, 0);
+    assert_eq!(first.output.nav.unwrap().header.seq, 0);
+    assert_eq!(first.output.air.unwrap().header.seq, 0);
+}

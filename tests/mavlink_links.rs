@@ -1,0 +1,361 @@
+//! The bridge's stream links, each a process-level run against a test that plays the
+//! autopilot: `tcpout:` (the bridge connects, as to ArduPilot SITL's 5760), `tcpin:`
+//! (the bridge listens) and `serial:` on a pseudo-terminal pair (`openpty`: the bridge
+//! opens the slave as a serial device, raw at 57600 baud; the test holds the master).
+//!
+//! The autopilot side is the simulated autopilot's encoder (`SimAutopilot`) over a
+//! straight 12 m/s flight, at about 10 × real time, until the run ends; what comes back
+//! is decoded. Checked on each link: the run completes (10 s of telemetry time), every
+//! tick's navigation state is recorded, the estimates come back as NAMED_VALUE_FLOAT,
+//! the companion's heartbeats arrive, nothing that comes back fails to decode. (The
+//! telemetry flows from the start, so the bridge has no streams to request.)
+
+use std::io::{ErrorKind, Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use updraft_flight_recorder::FlightLog;
+use updraft_interfaces::{AirData, Header, NavState, Scenario, ThermalEstimate};
+use updraft_mavlink_bridge::autopilot::SimAutopilot;
+use updraft_mavlink_bridge::frame::FrameParser;
+use updraft_mavlink_bridge::mavlink::dialects::ardupilotmega::MavMessage;
+
+const EXE: &str = env!("CARGO_BIN_EXE_updraft");
+/// Telemetry time of the run, s.
+const DURATION_S: u64 = 10;
+/// Wall time between telemetry ticks (a tick is 20 ms of telemetry).
+const PACE: Duration = Duration::from_millis(2);
+/// No test waits longer than this for the other side.
+const PATIENCE: Duration = Duration::from_secs(60);
+
+/// A child killed and reaped on drop.
+struct Guard(Option<Child>);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join("updraft-mavlink-tests");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(format!("{}-{name}", std::process::id()))
+}
+
+/// What came back from the companion.
+#[derive(Default)]
+struct Back {
+    frames: AtomicU64,
+    named_values: AtomicU64,
+    heartbeats: AtomicU64,
+    refused: AtomicU64,
+}
+
+/// The autopilot's tick `k`: a straight flight north at 12 m/s, 300 m up.
+fn tick(k: u64) -> (u64, NavState, AirData) {
+    let t = k * 20_000_000;
+    let header = Header {
+        sim_time_ns: t,
+        tick: k,
+        seq: k,
+    };
+    let nav = NavState {
+        header,
+        position_ned_m: [-150.0 + 0.24 * k as f64, 0.0, -300.0],
+        velocity_ned_mps: [12.0, 0.0, 0.0],
+        euler_rad: [0.0, 0.02, 0.0],
+        body_rates_radps: [0.0; 3],
+    };
+    let air = AirData {
+        header,
+        airspeed_mps: 12.0,
+        alpha_rad: 0.08,
+        body_x_accel_mps2: 0.2,
+        power_w: 30.0,
+        drag_n: 2.5,
+    };
+    (t, nav, air)
+}
+
+/// Plays the autopilot on a byte stream (`reader`, `writer`: its two ends) until
+/// `stop`: sends telemetry at [`PACE`], decodes what comes back. Non-blocking ends
+/// are polled. Returns the ticks sent.
+fn play(
+    mut reader: impl Read + Send + 'static,
+    mut writer: impl Write,
+    stop: Arc<AtomicBool>,
+    back: Arc<Back>,
+) -> u64 {
+    let rstop = stop.clone();
+    let rback = back.clone();
+    let rx = std::thread::spawn(move || {
+        let mut parser = FrameParser::new();
+        let mut buf = [0u8; 4096];
+        while !rstop.load(Ordering::Relaxed) {
+            match reader.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => parser.push(&buf[..n], |f| {
+                    rback.frames.fetch_add(1, Ordering::Relaxed);
+                    let c = match f.message {
+                        MavMessage::NAMED_VALUE_FLOAT(_) => &rback.named_values,
+                        MavMessage::HEARTBEAT(_) => &rback.heartbeats,
+                        _ => return,
+                    };
+                    c.fetch_add(1, Ordering::Relaxed);
+                }),
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::Interrupted) => {
+                    std::thread::sleep(Duration::from_millis(1))
+                }
+                Err(_) => break,
+            }
+        }
+        rback
+            .refused
+            .store(parser.counts().refused(), Ordering::Relaxed);
+    });
+    let mut ap = SimAutopilot::new(&Scenario::default().aircraft);
+    let mut k = 0;
+    let end = Instant::now() + PATIENCE;
+    'send: while !stop.load(Ordering::Relaxed) && Instant::now() < end {
+        let (t, nav, air) = tick(k);
+        let bytes = ap.telemetry(t, Some(&nav), Some(&air));
+        let mut off = 0;
+        while off < bytes.len() {
+            match writer.write(&bytes[off..]) {
+                Ok(n) => off += n,
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::Interrupted) => {
+                    if stop.load(Ordering::Relaxed) {
+                        break 'send;
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(_) => break 'send, // the bridge has gone
+            }
+        }
+        k += 1;
+        std::thread::sleep(PACE);
+    }
+    stop.store(true, Ordering::Relaxed);
+    rx.join().unwrap();
+    k
+}
+
+/// Starts `updraft run --mavlink ADDRESS`; returns the child and its flight log and
+/// standard-error paths.
+fn start(tag: &str, address: &str) -> (Guard, std::path::PathBuf, std::path::PathBuf) {
+    let out = scratch(&format!("{tag}.mcap"));
+    let err = scratch(&format!("{tag}.err"));
+    let child = Command::new(EXE)
+        .args([
+            "run",
+            "--bus",
+            &format!("mavlink-{tag}-{}", std::process::id()),
+            "--mavlink",
+            address,
+            "--duration",
+            &DURATION_S.to_string(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&err).unwrap())
+        .spawn()
+        .unwrap();
+    (Guard(Some(child)), out, err)
+}
+
+/// Waits for the run (stopping the autopilot side once it has ended) and checks it.
+fn finish(
+    tag: &str,
+    mut run: Guard,
+    out: std::path::PathBuf,
+    err: std::path::PathBuf,
+    stop: Arc<AtomicBool>,
+    back: &Back,
+    player: std::thread::JoinHandle<u64>,
+) {
+    let mut child = run.0.take().unwrap();
+    let end = Instant::now() + PATIENCE;
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break Some(s);
+        }
+        if Instant::now() > end {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    stop.store(true, Ordering::Relaxed);
+    let sent = player.join().unwrap();
+    let stderr = std::fs::read_to_string(&err).unwrap();
+    let status = status.unwrap_or_else(|| panic!("{tag}: the run did not end\n{stderr}"));
+    assert!(status.success(), "{tag}: {status}\n{stderr}");
+    assert!(
+        stderr.contains("mavlink-bridge: link up: autopilot system 1"),
+        "{tag}: {stderr}"
+    );
+    let log = FlightLog::open(&out).unwrap();
+    assert!(log.is_complete());
+    let navs = log.read_all::<NavState>().messages;
+    assert_eq!(navs.len() as u64, DURATION_S * 50 + 1, "{tag}: {stderr}");
+    assert!(sent > DURATION_S * 50, "{tag}: {sent} ticks sent");
+    let estimates = log.read_all::<ThermalEstimate>().messages.len() as u64;
+    assert!(
+        estimates >= DURATION_S * 5 - 5,
+        "{tag}: {estimates} estimates"
+    );
+    let n = |c: &AtomicU64| c.load(Ordering::Relaxed);
+    // Six values per estimate; the last few may go out after the autopilot stopped.
+    assert!(
+        n(&back.named_values) >= 6 * (estimates - 5),
+        "{tag}: {} values for {estimates} estimates",
+        n(&back.named_values)
+    );
+    assert!(n(&back.heartbeats) >= 1, "{tag}: no companion heartbeat");
+    assert_eq!(n(&back.refused), 0, "{tag}: undecodable frames came back");
+    let _ = std::fs::remove_file(out);
+    let _ = std::fs::remove_file(err);
+}
+
+#[test]
+fn tcpout_the_bridge_connects_to_the_autopilot() {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let (run, out, err) = start("tcpout", &format!("tcpout:127.0.0.1:{port}"));
+    listener.set_nonblocking(true).unwrap();
+    let end = Instant::now() + PATIENCE;
+    let stream = loop {
+        match listener.accept() {
+            Ok((s, _)) => break s,
+            Err(e) if e.kind() == ErrorKind::WouldBlock && Instant::now() < end => {
+                std::thread::sleep(Duration::from_millis(10))
+            }
+            Err(e) => panic!("the bridge never connected: {e}"),
+        }
+    };
+    stream.set_nonblocking(true).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let back = Arc::new(Back::default());
+    let (s, b) = (stop.clone(), back.clone());
+    let reader = stream.try_clone().unwrap();
+    let player = std::thread::spawn(move || play(reader, stream, s, b));
+    finish("tcpout", run, out, err, stop, &back, player);
+}
+
+#[test]
+fn tcpin_the_bridge_accepts_the_autopilot() {
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let (run, out, err) = start("tcpin", &format!("tcpin:127.0.0.1:{port}"));
+    let end = Instant::now() + PATIENCE;
+    let stream = loop {
+        match TcpStream::connect(("127.0.0.1", port)) {
+            Ok(s) => break s,
+            Err(_) if Instant::now() < end => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => panic!("the bridge never listened on {port}: {e}"),
+        }
+    };
+    stream.set_nonblocking(true).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let back = Arc::new(Back::default());
+    let (s, b) = (stop.clone(), back.clone());
+    let reader = stream.try_clone().unwrap();
+    let player = std::thread::spawn(move || play(reader, stream, s, b));
+    finish("tcpin", run, out, err, stop, &back, player);
+}
+
+/// A pseudo-terminal pair: the master end (non-blocking, close-on-exec) and the
+/// slave's path; the slave fd is kept open (raw) so the line never hangs up.
+fn pty() -> (std::fs::File, std::fs::File, String) {
+    use std::os::fd::FromRawFd;
+    let (mut master, mut slave) = (0, 0);
+    // SAFETY: openpty writes the two fds; the name, termios and winsize pointers are
+    // null (allowed); the fds are then owned by the Files below, each exactly once.
+    let rc = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            std::ptr::null(),
+        )
+    };
+    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+    // SAFETY: both fds were just opened by openpty and are valid; the termios struct is
+    // filled by tcgetattr before it is read.
+    unsafe {
+        for fd in [master, slave] {
+            libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC);
+        }
+        libc::fcntl(master, libc::F_SETFL, libc::O_NONBLOCK);
+        // Raw before the bridge opens it: no echo of what the test writes meanwhile.
+        let mut t: libc::termios = std::mem::zeroed();
+        assert_eq!(libc::tcgetattr(slave, &mut t), 0);
+        libc::cfmakeraw(&mut t);
+        assert_eq!(libc::tcsetattr(slave, libc::TCSANOW, &t), 0);
+    }
+    let path = std::fs::read_link(format!("/proc/self/fd/{slave}"))
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    // SAFETY: see above: each fd owned once.
+    unsafe {
+        (
+            std::fs::File::from_raw_fd(master),
+            std::fs::File::from_raw_fd(slave),
+            path,
+        )
+    }
+}
+
+#[test]
+fn serial_the_bridge_reads_a_pseudo_terminal_as_a_serial_line() {
+    let (master, _slave, path) = pty();
+    let (run, out, err) = start("serial", &format!("serial:{path}:57600"));
+    let stop = Arc::new(AtomicBool::new(false));
+    let back = Arc::new(Back::default());
+    let (s, b) = (stop.clone(), back.clone());
+    let reader = master.try_clone().unwrap();
+    let player = std::thread::spawn(move || play(reader, master, s, b));
+    finish("serial", run, out, err, stop, &back, player);
+}
+
+#[test]
+fn a_serial_device_that_does_not_exist_is_named() {
+    let out = scratch("nodev.mcap");
+    let o = Command::new(EXE)
+        .args([
+            "run",
+            "--bus",
+            &format!("mavlink-nodev-{}", std::process::id()),
+            "--mavlink",
+            "serial:/dev/updraft-no-such-tty:57600",
+            "--duration",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("/dev/updraft-no-such-tty") && err.contains("No such file"),
+        "{err}"
+    );
+    let _ = std::fs::remove_file(out);
+}
