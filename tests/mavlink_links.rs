@@ -9,19 +9,23 @@
 //! tick's navigation state is recorded, the estimates come back as NAMED_VALUE_FLOAT,
 //! the companion's heartbeats arrive, nothing that comes back fails to decode. (The
 //! telemetry flows from the start, so the bridge has no streams to request.)
+//!
+//! And a lost link end to end: the autopilot falls silent, then comes back 40 s later
+//! in its own time: the bridge says the link was lost and Health reads degraded, the
+//! estimator holds, then starts afresh (`filter.reset_gap_s`), commanding resumes.
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::{AirData, Header, NavState, Scenario, ThermalEstimate};
 use updraft_mavlink_bridge::autopilot::SimAutopilot;
 use updraft_mavlink_bridge::frame::FrameParser;
-use updraft_mavlink_bridge::mavlink::dialects::ardupilotmega::MavMessage;
+use updraft_mavlink_bridge::mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
 
 const EXE: &str = env!("CARGO_BIN_EXE_updraft");
 /// Telemetry time of the run, s.
@@ -56,6 +60,10 @@ struct Back {
     named_values: AtomicU64,
     heartbeats: AtomicU64,
     refused: AtomicU64,
+    /// When each reposition arrived.
+    repositions: Mutex<Vec<Instant>>,
+    /// The autopilot's silence (a played link loss), wall time.
+    pause: Mutex<Option<(Instant, Instant)>>,
 }
 
 /// The autopilot's tick `k`: a straight flight north at 12 m/s, 300 m up.
@@ -84,14 +92,34 @@ fn tick(k: u64) -> (u64, NavState, AirData) {
     (t, nav, air)
 }
 
+/// A link loss the autopilot plays: after tick `at` nothing is sent for `pause` of
+/// wall time, then the telemetry resumes `skip` ticks later (the autopilot's clock ran
+/// on).
+#[derive(Clone, Copy)]
+struct Gap {
+    at: u64,
+    pause: Duration,
+    skip: u64,
+}
+
 /// Plays the autopilot on a byte stream (`reader`, `writer`: its two ends) until
-/// `stop`: sends telemetry at [`PACE`], decodes what comes back. Non-blocking ends
-/// are polled. Returns the ticks sent.
+/// `stop`: sends telemetry at [`PACE`] (with `gap`, if any), decodes what comes back.
+/// Non-blocking ends are polled. Returns the ticks sent.
 fn play(
+    reader: impl Read + Send + 'static,
+    writer: impl Write,
+    stop: Arc<AtomicBool>,
+    back: Arc<Back>,
+) -> u64 {
+    play_with_gap(reader, writer, stop, back, None)
+}
+
+fn play_with_gap(
     mut reader: impl Read + Send + 'static,
     mut writer: impl Write,
     stop: Arc<AtomicBool>,
     back: Arc<Back>,
+    gap: Option<Gap>,
 ) -> u64 {
     let rstop = stop.clone();
     let rback = back.clone();
@@ -103,6 +131,12 @@ fn play(
                 Ok(0) => break,
                 Ok(n) => parser.push(&buf[..n], |f| {
                     rback.frames.fetch_add(1, Ordering::Relaxed);
+                    if let MavMessage::COMMAND_INT(c) = &f.message
+                        && c.command == MavCmd::MAV_CMD_DO_REPOSITION
+                        && let Ok(mut v) = rback.repositions.lock()
+                    {
+                        v.push(Instant::now());
+                    }
                     let c = match f.message {
                         MavMessage::NAMED_VALUE_FLOAT(_) => &rback.named_values,
                         MavMessage::HEARTBEAT(_) => &rback.heartbeats,
@@ -122,8 +156,19 @@ fn play(
     });
     let mut ap = SimAutopilot::new(&Scenario::default().aircraft);
     let mut k = 0;
+    let mut sent = 0;
     let end = Instant::now() + PATIENCE;
     'send: while !stop.load(Ordering::Relaxed) && Instant::now() < end {
+        if let Some(g) = gap
+            && k == g.at
+        {
+            let from = Instant::now();
+            std::thread::sleep(g.pause);
+            if let Ok(mut p) = back.pause.lock() {
+                *p = Some((from, Instant::now()));
+            }
+            k += g.skip;
+        }
         let (t, nav, air) = tick(k);
         let bytes = ap.telemetry(t, Some(&nav), Some(&air));
         let mut off = 0;
@@ -140,16 +185,26 @@ fn play(
             }
         }
         k += 1;
+        sent += 1;
         std::thread::sleep(PACE);
     }
     stop.store(true, Ordering::Relaxed);
     rx.join().unwrap();
-    k
+    sent
 }
 
 /// Starts `updraft run --mavlink ADDRESS`; returns the child and its flight log and
 /// standard-error paths.
 fn start(tag: &str, address: &str) -> (Guard, std::path::PathBuf, std::path::PathBuf) {
+    start_with(tag, address, DURATION_S, &[])
+}
+
+fn start_with(
+    tag: &str,
+    address: &str,
+    duration_s: u64,
+    extra: &[&str],
+) -> (Guard, std::path::PathBuf, std::path::PathBuf) {
     let out = scratch(&format!("{tag}.mcap"));
     let err = scratch(&format!("{tag}.err"));
     let child = Command::new(EXE)
@@ -160,10 +215,11 @@ fn start(tag: &str, address: &str) -> (Guard, std::path::PathBuf, std::path::Pat
             "--mavlink",
             address,
             "--duration",
-            &DURATION_S.to_string(),
+            &duration_s.to_string(),
             "--out",
             out.to_str().unwrap(),
         ])
+        .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&err).unwrap())
@@ -172,16 +228,15 @@ fn start(tag: &str, address: &str) -> (Guard, std::path::PathBuf, std::path::Pat
     (Guard(Some(child)), out, err)
 }
 
-/// Waits for the run (stopping the autopilot side once it has ended) and checks it.
-fn finish(
+/// Waits for the run (stopping the autopilot side once it has ended); returns the
+/// ticks sent and the run's standard error; fails unless it succeeded.
+fn wait(
     tag: &str,
     mut run: Guard,
-    out: std::path::PathBuf,
-    err: std::path::PathBuf,
+    err: &std::path::Path,
     stop: Arc<AtomicBool>,
-    back: &Back,
     player: std::thread::JoinHandle<u64>,
-) {
+) -> (u64, String) {
     let mut child = run.0.take().unwrap();
     let end = Instant::now() + PATIENCE;
     let status = loop {
@@ -197,9 +252,23 @@ fn finish(
     };
     stop.store(true, Ordering::Relaxed);
     let sent = player.join().unwrap();
-    let stderr = std::fs::read_to_string(&err).unwrap();
+    let stderr = std::fs::read_to_string(err).unwrap();
     let status = status.unwrap_or_else(|| panic!("{tag}: the run did not end\n{stderr}"));
     assert!(status.success(), "{tag}: {status}\n{stderr}");
+    (sent, stderr)
+}
+
+/// Waits for the run and checks it (see the module docs).
+fn finish(
+    tag: &str,
+    run: Guard,
+    out: std::path::PathBuf,
+    err: std::path::PathBuf,
+    stop: Arc<AtomicBool>,
+    back: &Back,
+    player: std::thread::JoinHandle<u64>,
+) {
+    let (sent, stderr) = wait(tag, run, &err, stop, player);
     assert!(
         stderr.contains("mavlink-bridge: link up: autopilot system 1"),
         "{tag}: {stderr}"
@@ -358,4 +427,92 @@ fn a_serial_device_that_does_not_exist_is_named() {
         "{err}"
     );
     let _ = std::fs::remove_file(out);
+}
+
+#[test]
+fn a_lost_link_stops_the_commands_says_so_and_the_estimator_starts_afresh() {
+    // 120 s of telemetry over TCP; at 20 s the autopilot falls silent for 4.5 s of
+    // wall time and comes back 40 s later in its own time (over filter.reset_gap_s,
+    // 30 s). The skipped ticks are published empty: a third of the run, so the
+    // delivery check is relaxed for this run.
+    let scenario = scratch("gap.toml");
+    std::fs::write(&scenario, "[clock]\nmin_delivered_fraction = 0.5\n").unwrap();
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let (run, out, err) = start_with(
+        "gap",
+        &format!("tcpout:127.0.0.1:{port}"),
+        120,
+        &[
+            "--mavlink-command",
+            "--scenario",
+            scenario.to_str().unwrap(),
+        ],
+    );
+    listener.set_nonblocking(true).unwrap();
+    let end = Instant::now() + PATIENCE;
+    let stream = loop {
+        match listener.accept() {
+            Ok((s, _)) => break s,
+            Err(e) if e.kind() == ErrorKind::WouldBlock && Instant::now() < end => {
+                std::thread::sleep(Duration::from_millis(10))
+            }
+            Err(e) => panic!("the bridge never connected: {e}"),
+        }
+    };
+    stream.set_nonblocking(true).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let back = Arc::new(Back::default());
+    let (s, b) = (stop.clone(), back.clone());
+    let reader = stream.try_clone().unwrap();
+    let gap = Gap {
+        at: 1000,
+        pause: Duration::from_millis(4500),
+        skip: 2000,
+    };
+    let player = std::thread::spawn(move || play_with_gap(reader, stream, s, b, Some(gap)));
+    let (_, stderr) = wait("gap", run, &err, stop, player);
+
+    // The bridge said the link was lost, and back, and commanding resumed. (That no
+    // command goes out while heartbeats stop but telemetry flows is
+    // tests/mavlink_python.rs's gap.)
+    let lost = stderr.find("mavlink-bridge: link lost").expect(&stderr);
+    assert!(
+        stderr[lost..].contains("mavlink-bridge: link up"),
+        "{stderr}"
+    );
+    let (_, to) = back.pause.lock().unwrap().expect("the gap was played");
+    let reps = back.repositions.lock().unwrap().clone();
+    assert!(reps.iter().any(|t| *t > to), "commanding resumed");
+
+    // Its Health said degraded while lost.
+    let log = FlightLog::open(&out).unwrap();
+    let health = log.read_all::<updraft_interfaces::Health>().messages;
+    let bridge: Vec<_> = health
+        .iter()
+        .filter(|h| h.component == updraft_interfaces::component_code::SENSOR_BRIDGE)
+        .collect();
+    assert!(bridge.iter().any(|h| h.state == 2), "no degraded Health");
+    assert_eq!(bridge.last().unwrap().state, 1, "running again at the end");
+
+    // The estimator held (no estimate over the gap), then started afresh once.
+    let est = log.read_all::<ThermalEstimate>().messages;
+    let t = |e: &ThermalEstimate| e.header.sim_time_ns as f64 * 1e-9;
+    assert!(!est.iter().any(|e| (20.1..59.9).contains(&t(e))));
+    assert!(est.iter().any(|e| t(e) > 60.0));
+    assert_eq!(
+        stderr
+            .matches("thermal-estimator: fresh start at 60.")
+            .count(),
+        1,
+        "{stderr}"
+    );
+    // The topic's sequence runs on across the fresh start.
+    assert!(
+        est.windows(2)
+            .all(|w| w[1].header.seq == w[0].header.seq + 1)
+    );
+    for f in [out, err, scenario] {
+        let _ = std::fs::remove_file(f);
+    }
 }

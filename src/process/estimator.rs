@@ -29,6 +29,8 @@ struct EstimatorStage {
     cloud_particles: usize,
     cloud_seq: u64,
     cloud: Vec<Particle>,
+    /// `filter.reset_gap_s`, for the message of a fresh start.
+    reset_gap_s: f64,
 }
 
 impl Stage for EstimatorStage {
@@ -44,7 +46,17 @@ impl Stage for EstimatorStage {
         let nav = t.take(&mut self.nav_in, ComponentId::SensorBridge)?;
         let rate = t.take(&mut self.rate_in, ComponentId::EnergyEstimator)?;
         let tick = t.core_tick();
-        let Some(estimate) = self.core.step(tick, (rate.as_ref(), nav.as_ref())) else {
+        let resets = self.core.gap_resets();
+        let estimate = self.core.step(tick, (rate.as_ref(), nav.as_ref()));
+        if self.core.gap_resets() > resets {
+            eprintln!(
+                "thermal-estimator: fresh start at {:.2} s: no measurement for more than \
+                 filter.reset_gap_s ({} s)",
+                t.sim_time_ns as f64 * 1e-9,
+                self.reset_gap_s
+            );
+        }
+        let Some(estimate) = estimate else {
             return Ok(());
         };
         self.estimate_out.send(&estimate, published)?;
@@ -117,6 +129,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         cloud_particles: cfg.cloud_particles,
         cloud_seq: 0,
         cloud: Vec::with_capacity(cfg.cloud_particles),
+        reset_gap_s: s.filter.reset_gap_s,
     };
     run_stage(shell, &mut stage)
 }

@@ -370,6 +370,8 @@ struct BridgeShell {
     lockstep: bool,
     /// Guidance's commands handled: up to this tick (exclusive).
     commands_through: u64,
+    /// Link losses a Health report has said.
+    losses_reported: u64,
     /// Lockstep loopback: waiting for guidance's command before tick `.0` since `.1`.
     command_wait: Option<(u64, Instant)>,
 }
@@ -474,7 +476,10 @@ impl BridgeShell {
         self.counters.ticks_handled += 1;
         self.counters.rejected_inputs = self.core.rejected_inputs();
         if self.health.due(p.tick) {
-            let st = if self.core.link() != LinkState::Up || self.core.degradation() != 0 {
+            // A loss since the last report is reported even if the link is back: while
+            // a live link is silent no tick (and so no Health) is published.
+            let lost = self.core.stats().link_losses > self.losses_reported;
+            let st = if self.core.link() != LinkState::Up || self.core.degradation() != 0 || lost {
                 state::DEGRADED
             } else {
                 state::RUNNING
@@ -483,6 +488,7 @@ impl BridgeShell {
                 .health
                 .report(p.tick, p.sim_time_ns, st, &self.counters);
             self.health_out.send(&h, &mut published)?;
+            self.losses_reported = self.core.stats().link_losses;
         }
         if let Some(plant) = &mut self.plant_ack {
             plant.send(p.tick, p.sim_time_ns, TopicCounts::default(), 0)?;
@@ -843,6 +849,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         failed: None,
         lockstep: cfg.clock == updraft_runtime::ClockMode::Lockstep,
         commands_through: 0,
+        losses_reported: 0,
         command_wait: None,
         // The ack publishers last: their existence says this process is up.
         plant_ack: if live {
