@@ -19,7 +19,8 @@
 //!
 //! A reader thread blocks on the link and wakes the process through its own wake-up
 //! service; the process also listens on sim-plant's, which guidance notifies after
-//! every tick, so an estimate goes out as soon as the tick is through the bench.
+//! every tick, and on guidance's, which the estimator notifies after each estimate, so
+//! an estimate goes out as soon as it is published.
 
 use std::collections::VecDeque;
 use std::io::{Read, Write};
@@ -859,8 +860,11 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         },
         sensor_ack: bus.ack_publisher(ComponentId::SensorBridge)?,
     };
-    // Guidance wakes sim-plant after every tick: listen there too.
+    // Guidance wakes sim-plant after every tick: listen there too; and on guidance's
+    // own, which the estimator wakes after each estimate (in realtime guidance may run
+    // a tick before its estimate is in: without this the estimate would wait a tick).
     let plant_wake = bus.wake_listener(ComponentId::SimPlant.name())?;
+    let guidance_wake = bus.wake_listener(ComponentId::SoaringGuidance.name())?;
     for of in [ComponentId::SimPlant.name(), updraft_runtime::LAUNCHER] {
         bus.waker(of)?.notify(wake_id::READY)?;
     }
@@ -879,6 +883,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
     );
     let exit = EventLoop::new(wake)
         .also_on(plant_wake)
+        .also_on(guidance_wake)
         .run(|_| shell.step());
     let exit = match exit {
         Ok(e) => e,
