@@ -13,8 +13,9 @@
 
 use updraft_models::G_MPS2;
 
-/// NAVL1_PERIOD, s (ArduPlane's default 17 is for a sluggish airframe; 12 suits this
-/// small, light aircraft, as ArduPlane's docs advise for agile ones).
+/// NAVL1_PERIOD, s: tuned for the scenario's small, light aircraft, as ArduPlane's
+/// docs advise for agile airframes (its default, 17, turns the passes too wide for it:
+/// docs/RESULTS.md).
 pub const L1_PERIOD_S: f64 = 12.0;
 /// NAVL1_DAMPING (ArduPlane's default).
 pub const L1_DAMPING: f64 = 0.75;
