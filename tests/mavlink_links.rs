@@ -10,6 +10,9 @@
 //! the companion's heartbeats arrive, nothing that comes back fails to decode. (The
 //! telemetry flows from the start, so the bridge has no streams to request.)
 //!
+//! Bad input on a live link: another dialect's message id, MAVLink 1, another system,
+//! a corrupt frame are each counted, and the first two named on standard error.
+//!
 //! And a lost link end to end: the autopilot falls silent, then comes back 40 s later
 //! in its own time: the bridge says the link was lost and Health reads degraded, the
 //! estimator holds, then starts afresh (`filter.reset_gap_s`), commanding resumes.
@@ -111,15 +114,18 @@ fn play(
     stop: Arc<AtomicBool>,
     back: Arc<Back>,
 ) -> u64 {
-    play_with_gap(reader, writer, stop, back, None)
+    play_with_gap(reader, writer, stop, back, None, Vec::new())
 }
 
+/// [`play`] with a link loss (`gap`) and extra bytes sent after the telemetry of the
+/// given ticks (`inject`).
 fn play_with_gap(
     mut reader: impl Read + Send + 'static,
     mut writer: impl Write,
     stop: Arc<AtomicBool>,
     back: Arc<Back>,
     gap: Option<Gap>,
+    inject: Vec<(u64, Vec<u8>)>,
 ) -> u64 {
     let rstop = stop.clone();
     let rback = back.clone();
@@ -170,7 +176,10 @@ fn play_with_gap(
             k += g.skip;
         }
         let (t, nav, air) = tick(k);
-        let bytes = ap.telemetry(t, Some(&nav), Some(&air));
+        let mut bytes = ap.telemetry(t, Some(&nav), Some(&air));
+        for (_, extra) in inject.iter().filter(|(at, _)| *at == k) {
+            bytes.extend(extra);
+        }
         let mut off = 0;
         while off < bytes.len() {
             match writer.write(&bytes[off..]) {
@@ -470,7 +479,8 @@ fn a_lost_link_stops_the_commands_says_so_and_the_estimator_starts_afresh() {
         pause: Duration::from_millis(4500),
         skip: 2000,
     };
-    let player = std::thread::spawn(move || play_with_gap(reader, stream, s, b, Some(gap)));
+    let player =
+        std::thread::spawn(move || play_with_gap(reader, stream, s, b, Some(gap), Vec::new()));
     let (_, stderr) = wait("gap", run, &err, stop, player);
 
     // The bridge said the link was lost, and back, and commanding resumed. (That no
@@ -495,17 +505,30 @@ fn a_lost_link_stops_the_commands_says_so_and_the_estimator_starts_afresh() {
     assert!(bridge.iter().any(|h| h.state == 2), "no degraded Health");
     assert_eq!(bridge.last().unwrap().state, 1, "running again at the end");
 
-    // The estimator held (no estimate over the gap), then started afresh once.
+    // The estimator held (no estimate over the gap: 40 s of the autopilot's time, which
+    // the bench's clock follows from its first tick), then started afresh once, at the
+    // first measurement after it.
     let est = log.read_all::<ThermalEstimate>().messages;
     let t = |e: &ThermalEstimate| e.header.sim_time_ns as f64 * 1e-9;
-    assert!(!est.iter().any(|e| (20.1..59.9).contains(&t(e))));
-    assert!(est.iter().any(|e| t(e) > 60.0));
-    assert_eq!(
-        stderr
-            .matches("thermal-estimator: fresh start at 60.")
-            .count(),
-        1,
-        "{stderr}"
+    let (before, after) = est
+        .windows(2)
+        .map(|w| (t(&w[0]), t(&w[1])))
+        .max_by(|a, b| (a.1 - a.0).total_cmp(&(b.1 - b.0)))
+        .unwrap();
+    assert!(
+        (39.5..40.5).contains(&(after - before)),
+        "the longest pause between estimates: {before} → {after} s"
+    );
+    let starts: Vec<f64> = stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("thermal-estimator: fresh start at "))
+        .map(|l| l.split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(starts.len(), 1, "{stderr}");
+    assert!(
+        starts[0] > before && starts[0] <= after + 1e-9 && after - starts[0] < 0.3,
+        "fresh start at {} s, estimates resumed at {after} s",
+        starts[0]
     );
     // The topic's sequence runs on across the fresh start.
     assert!(
@@ -515,4 +538,105 @@ fn a_lost_link_stops_the_commands_says_so_and_the_estimator_starts_afresh() {
     for f in [out, err, scenario] {
         let _ = std::fs::remove_file(f);
     }
+}
+
+#[test]
+fn a_wrong_dialect_mavlink_1_foreign_and_corrupt_frames_are_named_and_counted() {
+    use updraft_mavlink_bridge::frame::{encode, encode_v1};
+    use updraft_mavlink_bridge::mavlink::MavHeader;
+    use updraft_mavlink_bridge::mavlink::dialects::ardupilotmega::{
+        HEARTBEAT_DATA, MavAutopilot, MavType,
+    };
+    let header = |system_id| MavHeader {
+        system_id,
+        component_id: 1,
+        sequence: 0,
+    };
+    let heartbeat = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_FIXED_WING,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        custom_mode: 10,
+        ..Default::default()
+    });
+    let good = encode(header(1), &heartbeat);
+    // Another dialect's message: an id ardupilotmega does not define (0xAB37).
+    let mut unknown = good.clone();
+    unknown[7] = 0x37;
+    unknown[8] = 0xAB;
+    let mut corrupt = good.clone();
+    corrupt[12] ^= 0x40;
+    let inject = [
+        (100, unknown),
+        (120, encode_v1(header(1), &heartbeat)),
+        (140, encode(header(42), &heartbeat)),
+        (160, corrupt),
+    ];
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let (run, out, err) = start("dialect", &format!("tcpout:127.0.0.1:{port}"));
+    listener.set_nonblocking(true).unwrap();
+    let end = Instant::now() + PATIENCE;
+    let stream = loop {
+        match listener.accept() {
+            Ok((s, _)) => break s,
+            Err(e) if e.kind() == ErrorKind::WouldBlock && Instant::now() < end => {
+                std::thread::sleep(Duration::from_millis(10))
+            }
+            Err(e) => panic!("the bridge never connected: {e}"),
+        }
+    };
+    stream.set_nonblocking(true).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let back = Arc::new(Back::default());
+    let (s, b) = (stop.clone(), back.clone());
+    let reader = stream.try_clone().unwrap();
+    // The bridge starts its clock once the bench is up: keep injecting until then by
+    // repeating the bad frames every 200 ticks (the counts below are at least 1).
+    let inject: Vec<(u64, Vec<u8>)> = (0..20)
+        .flat_map(|r| inject.iter().map(move |(k, b)| (k + 200 * r, b.clone())))
+        .collect();
+    let player = std::thread::spawn(move || play_with_gap(reader, stream, s, b, None, inject));
+    let (_, stderr) = wait("dialect", run, &err, stop, player);
+    assert!(
+        stderr.contains(
+            "packets with message ids the ardupilotmega dialect does not define (id 43831)"
+        ),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("the autopilot speaks MAVLink 1"),
+        "{stderr}"
+    );
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("mavlink-bridge: ") && l.contains(" frames; refused: "))
+        .expect(&stderr);
+    let count = |what: &str| -> u64 {
+        let i = line
+            .find(what)
+            .unwrap_or_else(|| panic!("{what} in {line}"));
+        line[..i]
+            .split_whitespace()
+            .last()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    for what in [
+        " bad checksum",
+        " unknown id",
+        " MAVLink 1",
+        " from other systems",
+    ] {
+        assert!(count(what) >= 1, "{what}: {line}");
+    }
+    assert_eq!(count(" bad payload"), 0, "{line}");
+    // The run itself is unharmed.
+    let log = FlightLog::open(&out).unwrap();
+    assert_eq!(
+        log.read_all::<NavState>().messages.len() as u64,
+        DURATION_S * 50 + 1
+    );
+    let _ = std::fs::remove_file(out);
+    let _ = std::fs::remove_file(err);
 }
