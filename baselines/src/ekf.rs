@@ -46,7 +46,7 @@ pub const AHEAD_M: f64 = 5.0;
 
 /// The loiter radius ArduSoar's circling time constant uses, m (ArduPlane's
 /// `WP_LOITER_RAD` default is 60 m; a small glider's 40 m is taken here).
-pub const ARDUSOAR_LOITER_RADIUS_M: f64 = 40.0;
+pub const ARDUSOAR_LOITER_RADIUS_M: f64 = updraft_interfaces::ardusoar::LOITER_RADIUS_M;
 
 /// How the centre moves between updates.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -148,7 +148,7 @@ impl Component for Estimator {
     fn from_scenario(scenario: &Scenario) -> Result<Self, Self::Error> {
         let g = &scenario.guidance;
         let restart = (g.mode == GuidanceMode::Soar && g.soar.restart_estimator).then(|| Restart {
-            trigger: LiftTrigger::new(g.soar.trigger_mps, g.soar.trigger_s, g.soar.trigger_tau_s),
+            trigger: LiftTrigger::for_scenario(scenario),
             last: None,
             restarts: 0,
             published: 0,

@@ -370,6 +370,12 @@ pub mod soar_reason {
     pub const CLEAR_OF_THERMAL: u32 = 12;
     /// The thermal drifted to the region's margin (`soar.region_margin_m`): leave.
     pub const REGION_EDGE: u32 = 13;
+    /// ArduSoar's rules: the estimate's climb at the loiter radius, less the turn's
+    /// sink, fell below `soar.trigger_mps` (ArduPilot's "thermal weak").
+    pub const THERMAL_WEAK: u32 = 14;
+    /// ArduSoar's rules: below the height the loiter began at, or the smoothed climb
+    /// below zero (ArduPilot's "not climbing").
+    pub const ALT_LOST: u32 = 15;
     /// The reason's name (`"?"` for an unknown code).
     pub fn name(code: u32) -> &'static str {
         match code {
@@ -387,6 +393,8 @@ pub mod soar_reason {
             ESTIMATOR_SILENT => "estimator-silent",
             CLEAR_OF_THERMAL => "clear-of-thermal",
             REGION_EDGE => "region-edge",
+            THERMAL_WEAK => "thermal-weak",
+            ALT_LOST => "alt-lost",
             _ => "?",
         }
     }

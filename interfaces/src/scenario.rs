@@ -836,6 +836,50 @@ pub enum SearchPattern {
     RandomLegs,
 }
 
+/// Whose rules the soaring state machine flies from the lift trigger to leaving.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum SoarRules {
+    /// ArduSoar's when `filter.kind = "ardusoar"`, Updraft's otherwise.
+    #[default]
+    Auto,
+    /// Identify passes until trust reaches `trust_enter`, then centre; leave on low
+    /// trust, weak climb, the ceiling, the time limit or the region's edge.
+    Updraft,
+    /// ArduPilot's soaring mode (`SoaringController`): the trigger is on the climb a
+    /// thermalling turn would give (filtered netto less the turn's sink above
+    /// `trigger_mps`), no trigger within [`ardusoar::MIN_CRUISE_S`] of leaving; the
+    /// loiter starts at once, at [`ardusoar::LOITER_RADIUS_M`]; after
+    /// [`ardusoar::MIN_THERMAL_S`] it ends when the estimate's climb at the loiter
+    /// radius (`W exp(-(r/R)²)` less the turn's sink) falls below `trigger_mps`, or the
+    /// height falls below the loiter's start or the smoothed climb below 0; the
+    /// ceiling and the region's edge as Updraft's.
+    Ardusoar,
+}
+
+impl SoarRules {
+    /// Whether ArduSoar's rules apply with the estimator `kind`.
+    pub fn is_ardusoar(self, kind: EstimatorKind) -> bool {
+        match self {
+            Self::Auto => kind == EstimatorKind::Ardusoar,
+            Self::Updraft => false,
+            Self::Ardusoar => true,
+        }
+    }
+}
+
+/// ArduPilot's soaring-mode constants (`libraries/AP_Soaring`, its parameter defaults).
+pub mod ardusoar {
+    /// The loiter (thermalling) radius, m: ArduPlane's `WP_LOITER_RAD` default is 60 m;
+    /// a small glider's 40 m is taken here. It sets the thermalling turn, ArduSoar's circling time constant and
+    /// its climb-potential check.
+    pub const LOITER_RADIUS_M: f64 = 40.0;
+    /// `SOAR_MIN_THML_S`: the exit checks start this long after the loiter began, s.
+    pub const MIN_THERMAL_S: f64 = 20.0;
+    /// `SOAR_MIN_CRSE_S`: no trigger this long after a loiter ended, s.
+    pub const MIN_CRUISE_S: f64 = 30.0;
+}
+
 /// What the random-passes grid moves with.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
@@ -878,6 +922,8 @@ pub struct GuidanceConfig {
 pub struct SoarConfig {
     /// Search pattern. Default `lawn-mower`.
     pub pattern: SearchPattern,
+    /// Whose trigger and centring rules the machine flies. Default `auto`.
+    pub rules: SoarRules,
     /// Spacing of the search legs, m. Default 300.
     pub leg_spacing_m: f64,
     /// The search and identify waypoints stay this far inside the region's edge, m.
@@ -929,6 +975,7 @@ impl Default for SoarConfig {
     fn default() -> Self {
         Self {
             pattern: SearchPattern::LawnMower,
+            rules: SoarRules::Auto,
             leg_spacing_m: 300.0,
             region_margin_m: 300.0,
             trigger_mps: 0.7,

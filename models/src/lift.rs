@@ -4,6 +4,10 @@
 //! to identify when it fires) and the estimator host (which restarts its estimator
 //! then), so both see the same firings.
 
+use updraft_interfaces::{Scenario, ardusoar};
+
+use crate::{Airframe, G_MPS2};
+
 /// The lift trigger: a first-order low-pass of the netto climb rate and a timer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiftTrigger {
@@ -49,6 +53,13 @@ impl LiftTrigger {
     /// The filtered netto climb rate, m/s (`None` before the first reading).
     pub fn filtered_mps(&self) -> Option<f64> {
         self.filtered_mps
+    }
+
+    /// Whether the filtered netto has been above the threshold for the trigger's time
+    /// at `t_ns` (whether or not it fired then).
+    pub fn held(&self, t_ns: u64) -> bool {
+        self.above_since_ns
+            .is_some_and(|since| t_ns.saturating_sub(since) >= self.hold_ns)
     }
 
     /// Whether the filtered netto is above the threshold now.
@@ -98,9 +109,34 @@ impl LiftTrigger {
     }
 }
 
+impl LiftTrigger {
+    /// The trigger `[guidance.soar]` configures: its threshold, hold and filter; under
+    /// ArduSoar's rules ([`SoarRules::is_ardusoar`]) the threshold is on the climb of
+    /// a thermalling turn, `trigger_mps` plus [`ardusoar_thermalling_sink_mps`].
+    pub fn for_scenario(sc: &Scenario) -> Self {
+        let s = &sc.guidance.soar;
+        let sink = if s.rules.is_ardusoar(sc.filter.kind) {
+            ardusoar_thermalling_sink_mps(sc)
+        } else {
+            0.0
+        };
+        Self::new(s.trigger_mps + sink, s.trigger_s, s.trigger_tau_s)
+    }
+}
+
+/// Still-air sink of ArduSoar's thermalling turn, m/s: the loiter radius
+/// ([`ardusoar::LOITER_RADIUS_M`]) flown at the cruise airspeed (bank
+/// `atan(V² / (g r))`), on the scenario's airframe.
+pub fn ardusoar_thermalling_sink_mps(sc: &Scenario) -> f64 {
+    let va = sc.aircraft.cruise_airspeed_mps;
+    let bank = (va * va / (G_MPS2 * ardusoar::LOITER_RADIUS_M)).atan();
+    Airframe::from_aircraft(&sc.aircraft).sink_rate_mps(va, bank)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use updraft_interfaces::SoarRules;
 
     /// 50 Hz readings of `netto(t)` for `secs` s; the events with their times.
     fn run(
@@ -164,5 +200,29 @@ mod tests {
             1
         );
         assert_eq!(tr.update(f64::NAN, 99_000_000_000), TriggerEvent::None);
+    }
+
+    #[test]
+    fn ardusoar_rules_raise_the_threshold_by_the_thermalling_turns_sink() {
+        let mut sc = Scenario::default();
+        sc.guidance.soar.rules = SoarRules::Ardusoar;
+        let sink = ardusoar_thermalling_sink_mps(&sc);
+        // The default airframe's sink in a 40 m turn at cruise speed: a few tenths of
+        // a metre per second, more than its straight-flight minimum sink.
+        let a = Airframe::from_aircraft(&sc.aircraft);
+        assert!(sink > a.min_sink_rate_mps() && sink < 1.5, "{sink}");
+        // 0.7 + sink - 0.05 m/s of lift does not fire; 0.7 + sink + 0.05 does.
+        for (lift, fires) in [(0.7 + sink - 0.05, false), (0.7 + sink + 0.05, true)] {
+            let mut tr = LiftTrigger::for_scenario(&sc);
+            let ev = run(&mut tr, 10.0, |_| lift);
+            assert_eq!(
+                ev.contains(&(2.0, TriggerEvent::Fired)),
+                fires,
+                "{lift}: {ev:?}"
+            );
+        }
+        sc.guidance.soar.rules = SoarRules::Updraft;
+        let mut tr = LiftTrigger::for_scenario(&sc);
+        assert!(run(&mut tr, 10.0, |_| 0.75).contains(&(2.0, TriggerEvent::Fired)));
     }
 }

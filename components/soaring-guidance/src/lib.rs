@@ -37,9 +37,10 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use updraft_interfaces::{
     EnergyRate, GuidanceCommand, GuidanceMode, GuidanceTarget, Header, NavState, PlantTruth,
-    Scenario, ThermalEstimate, UpdraftModel as ScenarioModel, guidance_code,
+    Scenario, ThermalEstimate, UpdraftModel as ScenarioModel, ardusoar, guidance_code,
 };
-use updraft_models::{G_MPS2, ThermalGains, UpdraftModel};
+use updraft_models::lift::ardusoar_thermalling_sink_mps;
+use updraft_models::{G_MPS2, LiftTrigger, ThermalGains, UpdraftModel};
 
 /// A waypoint not reached within this time is replaced, s.
 pub const WAYPOINT_TIMEOUT_S: f64 = 30.0;
@@ -139,12 +140,18 @@ impl Guidance {
     pub fn new(scenario: &Scenario, seed: u64) -> Self {
         let g = &scenario.guidance;
         let a = &scenario.aircraft;
+        let ardusoar_rules =
+            g.mode == GuidanceMode::Soar && g.soar.rules.is_ardusoar(scenario.filter.kind);
         Self {
             mode: g.mode,
             target_kind: g.target,
             grid_size_m: g.grid_size_m,
             waypoint_radius_m: g.waypoint_radius_m,
-            fixed_orbit_radius_m: g.orbit_radius_m,
+            fixed_orbit_radius_m: if ardusoar_rules && g.orbit_radius_m <= 0.0 {
+                ardusoar::LOITER_RADIUS_M
+            } else {
+                g.orbit_radius_m
+            },
             trust_enter: g.trust_enter,
             trust_exit: g.trust_exit,
             cruise_airspeed_mps: a.cruise_airspeed_mps,
@@ -168,12 +175,20 @@ impl Guidance {
             last_nav: None,
             last_truth_centre: None,
             soar: (g.mode == GuidanceMode::Soar).then(|| {
-                soar::SoarMachine::new(
+                let m = soar::SoarMachine::new(
                     &g.soar,
                     g.trust_enter,
                     g.trust_exit,
                     scenario.thermal_field.region_size_m,
-                )
+                    LiftTrigger::for_scenario(scenario),
+                );
+                if ardusoar_rules {
+                    let orbit_s =
+                        std::f64::consts::TAU * ardusoar::LOITER_RADIUS_M / a.cruise_airspeed_mps;
+                    m.with_ardusoar_rules(ardusoar_thermalling_sink_mps(scenario), orbit_s)
+                } else {
+                    m
+                }
             }),
             oracle: None,
             seq: 0,

@@ -19,6 +19,14 @@
 //!   `avoid_radius_m` of a remembered thermal (where its drift has taken it) is
 //!   ignored until `revisit_after_s` has passed; then it may be revisited.
 //!
+//! Under ArduSoar's rules (`[guidance.soar] rules`, by default with
+//! `filter.kind = "ardusoar"`) the trigger is on the climb of a thermalling turn, the
+//! machine loiters at once (no identify), and leaves as ArduPilot's
+//! `SoaringController::check_cruise_criteria` does: after its minimum thermalling
+//! time, when the estimate's climb at the loiter radius is below the trigger level
+//! (`thermal-weak`) or the aircraft is below the loiter's start height or its smoothed
+//! climb is negative (`alt-lost`); no trigger within its minimum cruise time after.
+//!
 //! A silent estimator (no estimate for `estimator_timeout_s` while identifying or
 //! centring) sends the machine back to search, reason `estimator-silent`, and the
 //! guidance reports itself degraded until estimates come back.
@@ -27,7 +35,9 @@ use std::collections::VecDeque;
 
 use rand::RngExt;
 use rand_pcg::Pcg64Mcg;
-use updraft_interfaces::{SearchPattern, SoarConfig, ThermalEstimate, soar_reason, soar_state};
+use updraft_interfaces::{
+    SearchPattern, SoarConfig, ThermalEstimate, ardusoar, soar_reason, soar_state,
+};
 use updraft_models::{LiftTrigger, TriggerEvent};
 
 /// A search waypoint counts as reached within this distance, m.
@@ -103,6 +113,24 @@ pub struct SoarMachine {
     // estimator
     last_estimate_ns: Option<u64>,
     silent: bool,
+    /// ArduSoar's rules, when they apply.
+    ardusoar: Option<ArdusoarRules>,
+}
+
+/// ArduSoar's rules ([`updraft_interfaces::SoarRules::Ardusoar`]) and their state.
+#[derive(Debug, Clone)]
+struct ArdusoarRules {
+    /// Still-air sink of the thermalling turn, m/s.
+    turn_sink_mps: f64,
+    /// Time constant of the smoothed climb rate, s (ArduPilot: a cutoff of 1/(3 τ),
+    /// τ the time of one loiter orbit).
+    climb_rc_s: f64,
+    /// Height the loiter began at, m.
+    start_h_m: Option<f64>,
+    /// The smoothed climb rate, m/s, and the last height and time it saw.
+    climb: Option<(f64, f64, u64)>,
+    /// When the last loiter ended, ns.
+    cruise_since_ns: Option<u64>,
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -111,14 +139,21 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 
 impl SoarMachine {
     /// A machine for a square region of side `region_size_m` centred on the origin.
-    pub fn new(cfg: &SoarConfig, trust_enter: f64, trust_exit: f64, region_size_m: f64) -> Self {
+    /// `trigger` is the lift trigger ([`LiftTrigger::for_scenario`]).
+    pub fn new(
+        cfg: &SoarConfig,
+        trust_enter: f64,
+        trust_exit: f64,
+        region_size_m: f64,
+        trigger: LiftTrigger,
+    ) -> Self {
         let half_m = (region_size_m / 2.0 - cfg.region_margin_m).max(1.0);
         Self {
             cfg: cfg.clone(),
             trust_enter,
             trust_exit,
             half_m,
-            trigger: LiftTrigger::new(cfg.trigger_mps, cfg.trigger_s, cfg.trigger_tau_s),
+            trigger,
             state: soar_state::SEARCH,
             reason: soar_reason::NONE,
             since_ns: 0,
@@ -140,7 +175,21 @@ impl SoarMachine {
             remembered: Vec::new(),
             last_estimate_ns: None,
             silent: false,
+            ardusoar: None,
         }
+    }
+
+    /// The machine under ArduSoar's rules: a thermalling turn that sinks at
+    /// `turn_sink_mps` (m/s), orbited in `orbit_s` (s).
+    pub fn with_ardusoar_rules(mut self, turn_sink_mps: f64, orbit_s: f64) -> Self {
+        self.ardusoar = Some(ArdusoarRules {
+            turn_sink_mps,
+            climb_rc_s: 3.0 * orbit_s / std::f64::consts::TAU,
+            start_h_m: None,
+            climb: None,
+            cruise_since_ns: None,
+        });
+        self
     }
 
     /// The state ([`soar_state`]).
@@ -197,6 +246,20 @@ impl SoarMachine {
         if !searching || !self.started {
             return ev;
         }
+        let mut ev = ev;
+        if let Some(a) = &self.ardusoar {
+            // ArduSoar: no trigger within its minimum cruise time of the last loiter;
+            // after it, lift that has held long enough triggers (a level check, as
+            // `check_thermal_criteria`), also if it fired during that time.
+            if a.cruise_since_ns.is_some_and(|since| {
+                (t_ns.saturating_sub(since) as f64) < ardusoar::MIN_CRUISE_S * 1e9
+            }) {
+                return ev;
+            }
+            if ev == TriggerEvent::None && self.trigger.held(t_ns) {
+                ev = TriggerEvent::Fired;
+            }
+        }
         match ev {
             TriggerEvent::Rising
                 if self.state == soar_state::SEARCH && !self.near_remembered(pos, t_ns) =>
@@ -207,6 +270,14 @@ impl SoarMachine {
                 self.go(soar_state::SEARCH, soar_reason::LIFT_LOST, t_ns);
             }
             TriggerEvent::Fired if !self.near_remembered(pos, t_ns) => {
+                if let Some(a) = &mut self.ardusoar {
+                    // ArduSoar loiters at once; no identify passes.
+                    a.start_h_m = None;
+                    self.go(soar_state::CENTRE, soar_reason::LIFT_TRIGGER, t_ns);
+                    self.low_trust_since_ns = None;
+                    self.climb.clear();
+                    return ev;
+                }
                 self.go(soar_state::IDENTIFY, soar_reason::LIFT_TRIGGER, t_ns);
                 self.trigger_point = pos;
                 self.grid_m = self.cfg.identify_grid_m;
@@ -325,6 +396,9 @@ impl SoarMachine {
                     self.go(soar_state::SEARCH, soar_reason::ESTIMATOR_SILENT, t_ns);
                     return self.search(pos, rng);
                 };
+                if self.ardusoar.is_some() {
+                    return self.centre_ardusoar(t_ns, pos, h_m, since_s, e, rng);
+                }
                 if t_ns >= self.climb.back().map_or(0, |c| c.0) + CLIMB_SAMPLE_NS {
                     self.climb.push_back((t_ns, h_m));
                 }
@@ -376,6 +450,64 @@ impl SoarMachine {
                 Steer::To(self.leave_target)
             }
             _ => self.search(pos, rng),
+        }
+    }
+
+    /// One centring tick under ArduSoar's rules (`SoaringController::
+    /// check_cruise_criteria`): the ceiling and the region's edge at once, then, after
+    /// its minimum thermalling time, the climb the estimate promises at the loiter
+    /// radius and the height and smoothed climb actually made.
+    fn centre_ardusoar(
+        &mut self,
+        t_ns: u64,
+        pos: [f64; 2],
+        h_m: f64,
+        since_s: f64,
+        e: &ThermalEstimate,
+        rng: &mut Pcg64Mcg,
+    ) -> Steer {
+        let a = self.ardusoar.as_mut().expect("ArduSoar's rules");
+        let start_h = *a.start_h_m.get_or_insert(h_m);
+        let climb = match a.climb {
+            None => 0.0,
+            Some((c, h0, t0)) => {
+                let dt = t_ns.saturating_sub(t0) as f64 * 1e-9;
+                if dt > 0.0 {
+                    c + dt / (dt + a.climb_rc_s) * ((h_m - h0) / dt - c)
+                } else {
+                    c
+                }
+            }
+        };
+        a.climb = Some((climb, h_m, t_ns));
+        let r = ardusoar::LOITER_RADIUS_M;
+        // Non-finite (a radius of 0) reads as no climb.
+        let thermalability = Some(e.wc_mps * (-(r / e.r2_m).powi(2)).exp() - a.turn_sink_mps)
+            .filter(|c| c.is_finite())
+            .unwrap_or(f64::NEG_INFINITY);
+        let reason = if h_m >= self.cfg.ceiling_m {
+            Some(soar_reason::CEILING)
+        } else if e.state_mean[0].abs().max(e.state_mean[1].abs()) > self.half_m {
+            Some(soar_reason::REGION_EDGE)
+        } else if since_s <= ardusoar::MIN_THERMAL_S {
+            None
+        } else if thermalability < self.cfg.trigger_mps {
+            Some(soar_reason::THERMAL_WEAK)
+        } else if h_m < start_h || climb < 0.0 {
+            Some(soar_reason::ALT_LOST)
+        } else {
+            None
+        };
+        match reason {
+            Some(r) => {
+                self.leave(t_ns, pos, e, true, rng);
+                self.reason = r;
+                let a = self.ardusoar.as_mut().expect("ArduSoar's rules");
+                a.cruise_since_ns = Some(t_ns);
+                a.climb = None;
+                Steer::To(self.leave_target)
+            }
+            None => Steer::Orbit,
         }
     }
 
@@ -538,7 +670,145 @@ mod tests {
     use updraft_interfaces::Header;
 
     fn machine() -> SoarMachine {
-        SoarMachine::new(&SoarConfig::default(), 0.8, 0.5, 4000.0)
+        let c = SoarConfig::default();
+        let trigger = LiftTrigger::new(c.trigger_mps, c.trigger_s, c.trigger_tau_s);
+        SoarMachine::new(&c, 0.8, 0.5, 4000.0, trigger)
+    }
+
+    /// ArduSoar's rules with a 0.6 m/s turn sink and a 20 s orbit.
+    fn ardusoar_machine() -> SoarMachine {
+        let c = SoarConfig::default();
+        let trigger = LiftTrigger::new(c.trigger_mps + 0.6, c.trigger_s, c.trigger_tau_s);
+        SoarMachine::new(&c, 0.8, 0.5, 4000.0, trigger).with_ardusoar_rules(0.6, 20.0)
+    }
+
+    /// Runs `m` from `t0` for `secs` at `pos` with estimate `e`, the height rising at
+    /// `climb` m/s from `h0`; returns the time and height where it left centring.
+    fn centre_until_leave(
+        m: &mut SoarMachine,
+        t0: u64,
+        h0: f64,
+        secs: f64,
+        climb: f64,
+        e: &ThermalEstimate,
+        rng: &mut Pcg64Mcg,
+    ) -> Option<(f64, f64)> {
+        for k in 1..(secs * 50.0) as u64 {
+            let t = t0 + k * TICK;
+            let h = h0 + climb * (k as f64 * 0.02);
+            m.estimate_arrived(t);
+            m.tick(t, [0.0; 2], h, Some(e), 0.02, rng);
+            if m.state() != soar_state::CENTRE {
+                return Some(((t - t0) as f64 * 1e-9, h));
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn ardusoar_loiters_at_the_trigger_and_leaves_by_its_own_exit_rules() {
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        let mut m = ardusoar_machine();
+        m.tick(0, [0.0; 2], 300.0, None, 0.02, &mut rng);
+        // 1.2 m/s of lift is below 0.7 + 0.6: no trigger. 1.4 m/s fires, and the
+        // machine loiters at once.
+        for k in 1..500u64 {
+            m.netto(1.2, k * TICK, [0.0; 2]);
+        }
+        assert_eq!(m.state(), soar_state::SEARCH);
+        let mut t = 500 * TICK;
+        for k in 0..150u64 {
+            t = (500 + k) * TICK;
+            m.netto(1.4, t, [0.0; 2]);
+        }
+        assert_eq!(
+            (m.state(), m.reason()),
+            (soar_state::CENTRE, soar_reason::LIFT_TRIGGER)
+        );
+        // A strong estimate (2 m/s, R 60 m: 2 e^-(40/60)² - 0.6 = 0.68 < 0.7) is weak
+        // for ArduSoar: it leaves right after its 20 s minimum, not before, even while
+        // climbing and with high trust.
+        let weak = est(t, [10.0, 0.0], 0.9);
+        let fired_s = (t - m.since_ns()) as f64 * 1e-9;
+        let (left_s, _) =
+            centre_until_leave(&mut m, t, 300.0, 60.0, 1.0, &weak, &mut rng).expect("leaves");
+        let loiter_s = fired_s + left_s;
+        assert!(
+            (loiter_s - ardusoar::MIN_THERMAL_S).abs() < 0.03,
+            "{loiter_s}"
+        );
+        assert_eq!(m.reason(), soar_reason::THERMAL_WEAK);
+        assert_eq!(m.remembered().len(), 1);
+    }
+
+    #[test]
+    fn ardusoar_leaves_when_not_climbing_and_waits_its_cruise_time() {
+        let mut rng = Pcg64Mcg::seed_from_u64(6);
+        let mut m = ardusoar_machine();
+        m.tick(0, [0.0; 2], 300.0, None, 0.02, &mut rng);
+        let mut t = 0;
+        for k in 1..300u64 {
+            t = k * TICK;
+            m.netto(2.0, t, [0.0; 2]);
+        }
+        assert_eq!(m.state(), soar_state::CENTRE);
+        // A promising estimate (3 m/s, R 80 m: 3 e^-0.25 - 0.6 = 1.74) and a steady
+        // climb keep it loitering past the minimum; trust plays no part.
+        let good = est(t, [5.0, 0.0], 0.01);
+        assert_eq!(
+            centre_until_leave(
+                &mut m,
+                t,
+                300.0,
+                100.0,
+                0.8,
+                &ThermalEstimate {
+                    r2_m: 80.0,
+                    wc_mps: 3.0,
+                    ..good
+                },
+                &mut rng
+            ),
+            None
+        );
+        // Then sinking at 0.5 m/s, still above the start height: the smoothed climb
+        // (τ = 3·20/2π ≈ 9.5 s) turns negative after 9.5 ln(1.3/0.5) ≈ 9.1 s.
+        let t1 = t + 100 * 50 * TICK;
+        let (left_s, _) = centre_until_leave(
+            &mut m,
+            t1,
+            380.0,
+            60.0,
+            -0.5,
+            &ThermalEstimate {
+                r2_m: 80.0,
+                wc_mps: 3.0,
+                ..good
+            },
+            &mut rng,
+        )
+        .expect("leaves");
+        assert!((left_s - 9.1).abs() < 0.3, "{left_s}");
+        assert_eq!(m.reason(), soar_reason::ALT_LOST);
+        // Clear of the thermal at once, searching; lift from 20 s, inside the 30 s
+        // minimum cruise, triggers only once that has passed.
+        let t2 = t1 + (left_s * 1e9) as u64;
+        let far = [900.0, 900.0];
+        m.tick(t2 + TICK, far, 300.0, None, 0.02, &mut rng);
+        assert_eq!(m.state(), soar_state::SEARCH);
+        let mut fired_at = None;
+        for k in 2..(40 * 50) {
+            let tk = t2 + k * TICK;
+            m.netto(if k < 20 * 50 { 0.0 } else { 2.0 }, tk, far);
+            if fired_at.is_none() && m.state() == soar_state::CENTRE {
+                fired_at = Some((tk - t2) as f64 * 1e-9);
+            }
+        }
+        let fired_at = fired_at.expect("fires after the minimum cruise");
+        assert!(
+            (ardusoar::MIN_CRUISE_S..ardusoar::MIN_CRUISE_S + 0.05).contains(&fired_at),
+            "{fired_at}"
+        );
     }
 
     fn est(t_ns: u64, c: [f64; 2], trust: f64) -> ThermalEstimate {
@@ -764,7 +1034,7 @@ mod tests {
 
     #[test]
     fn identify_gives_up_after_its_timeout_and_never_leaves_the_region() {
-        let mut m = SoarMachine::new(&SoarConfig::default(), 0.8, 0.5, 4000.0);
+        let mut m = machine();
         let mut rng = Pcg64Mcg::seed_from_u64(9);
         let corner = [1690.0, -1690.0];
         m.tick(0, corner, 300.0, None, 0.02, &mut rng);

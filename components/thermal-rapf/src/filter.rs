@@ -35,7 +35,11 @@
 //!    resampled particles before the next weighing, so the same law; `propagate` draws
 //!    only what a longer interval (a postponed update) needs beyond the period. (A
 //!    shorter one, the second update after a start off the update grid, gets the full
-//!    period's walk: slightly more noise, once.)
+//!    period's walk: slightly more noise, once.) A particle that has left the domain
+//!    (centred more than [`DOMAIN_RANGE_M`] from the aircraft, `zi` above
+//!    [`ZI_CEILING_M`], `w*` above [`WSTAR_CEILING_MPS`]) is generated anew around the
+//!    aircraft and counted in `injected_fraction`: without it a regularized cloud that
+//!    hears no thermal grows by `1 + h²` in variance at every update, without bound.
 //! 3. **Weigh**: Gaussian likelihood of the block Ėa given each particle (see
 //!    [`crate::observation`], gradient term included; for the reference model the whole
 //!    set at once, [`crate::batch::fast_batch`]: tabulated bell, vectorised), normalised
@@ -130,6 +134,16 @@ use crate::resample;
 pub const ZI_FLOOR_M: f64 = 50.0;
 /// `w*` is kept above this, m/s.
 pub const WSTAR_FLOOR_MPS: f64 = 0.05;
+/// A particle centred farther than this from the aircraft has left the filter's
+/// domain, m: the aircraft's own lift readings say nothing of a thermal kilometres
+/// away (ten times the default generation radius).
+pub const DOMAIN_RANGE_M: f64 = 3000.0;
+/// A particle with `zi` above this has left the domain, m (deeper than any measured
+/// convective boundary layer, ≈ 5 km over deserts).
+pub const ZI_CEILING_M: f64 = 6000.0;
+/// A particle with `w*` above this has left the domain, m/s (strong convection gives
+/// 3–4 m/s).
+pub const WSTAR_CEILING_MPS: f64 = 10.0;
 /// A measurement with |Ėa| above `m g` times this is rejected, m/s of netto climb.
 pub const MAX_NETTO_MPS: f64 = 30.0;
 /// Heights outside (0, this) are rejected, m.
@@ -493,6 +507,27 @@ impl ThermalFilter {
         self.p.ws[i] = regularize::reflect_above(ws, WSTAR_FLOOR_MPS);
     }
 
+    /// Generates anew around the aircraft at `(ax, ay)` every particle that has left
+    /// the domain ([`DOMAIN_RANGE_M`], [`ZI_CEILING_M`], [`WSTAR_CEILING_MPS`]; a
+    /// non-finite state too); returns how many.
+    fn regenerate_out_of_domain(&mut self, ax: f64, ay: f64) -> usize {
+        let r2max = DOMAIN_RANGE_M * DOMAIN_RANGE_M;
+        let mut count = 0;
+        for i in 0..self.n {
+            let (dx, dy) = (self.p.x[i] - ax, self.p.y[i] - ay);
+            let inside = dx * dx + dy * dy <= r2max
+                && self.p.zi[i] <= ZI_CEILING_M
+                && self.p.ws[i] <= WSTAR_CEILING_MPS
+                && self.p.u[i].is_finite()
+                && self.p.v[i].is_finite();
+            if !inside {
+                self.generate(i, ax, ay);
+                count += 1;
+            }
+        }
+        count
+    }
+
     fn regenerate_all(&mut self, ax: f64, ay: f64) {
         for i in 0..self.n {
             self.generate(i, ax, ay);
@@ -571,6 +606,7 @@ impl ThermalFilter {
             }
         }
         self.last_update_ns = Some(t_ns);
+        let mut injected = self.regenerate_out_of_domain(ac.x_m, ac.y_m);
 
         // Weigh.
         let (k1, k2) = (self.k1, self.k2_w);
@@ -743,11 +779,10 @@ impl ThermalFilter {
         std::mem::swap(&mut self.p, &mut self.q);
         self.weighted_cloud = true;
 
-        let mut injected = 0usize;
         if self.kind.is_adaptive() {
             let p_inject = (1.0 - ratio).max(0.0);
             if p_inject > 0.0 && p_inject.is_finite() {
-                injected = self.inject(p_inject, ac.x_m, ac.y_m);
+                injected += self.inject(p_inject, ac.x_m, ac.y_m);
             }
         }
 

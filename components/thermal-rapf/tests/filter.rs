@@ -639,3 +639,41 @@ fn adaptive_noise_injects_less_on_a_gusty_thermal_and_still_converges() {
     assert!(inj_on < 0.8 * inj_off, "{msg}");
     assert!(err_on < err_off && err_on < 12.0, "{msg}");
 }
+
+#[test]
+fn a_cloud_that_hears_no_thermal_stays_in_its_domain() {
+    use updraft_thermal_rapf::filter::{DOMAIN_RANGE_M, WSTAR_CEILING_MPS, ZI_CEILING_M};
+    // 30 min on a circle at the origin with the only thermal 20 km away and 5 W of
+    // sensor noise: nothing to hear. Regularization alone grows a cloud's variance by
+    // 1 + h² per update (RPF: e^49 over these 9 000 updates); the domain bounds it.
+    let mut syn = SyntheticConfig::stationary_circle();
+    syn.thermal.x_m = 20_000.0;
+    syn.energy_noise_w = 5.0;
+    for kind in [
+        EstimatorKind::Rpf,
+        EstimatorKind::Rapf,
+        EstimatorKind::Pf,
+        EstimatorKind::Apf,
+    ] {
+        let out = run(&config(kind, 300), syn.clone(), 3, 1800.0);
+        assert!(out.len() > 8_900, "{kind:?}: {}", out.len());
+        let mut regenerated = 0.0;
+        for (e, _) in &out {
+            let m = e.state_mean;
+            // The aircraft stays within 120 m of the origin.
+            assert!(
+                m[0].hypot(m[1]) < DOMAIN_RANGE_M + 120.0,
+                "{kind:?} at {}: {m:?}",
+                e.header.sim_time_ns
+            );
+            assert!(
+                m[4] <= ZI_CEILING_M && m[5] <= WSTAR_CEILING_MPS,
+                "{kind:?}: {m:?}"
+            );
+            regenerated += e.injected_fraction;
+        }
+        if kind == EstimatorKind::Rpf {
+            assert!(regenerated > 0.0, "RPF's cloud reached the domain's edge");
+        }
+    }
+}
