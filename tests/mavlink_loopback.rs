@@ -25,9 +25,10 @@ const ENERGY_RATE_TOLERANCE_W: f64 = 0.0635;
 
 /// A count from the simulated autopilot's report on standard error.
 fn autopilot_count(err: &str, what: &str) -> u64 {
+    const REPORT: &str = "sim-plant: simulated autopilot received";
     let line = err
         .lines()
-        .find(|l| l.starts_with("sim-plant: simulated autopilot received"))
+        .find_map(|l| l.find(REPORT).map(|i| &l[i..]))
         .unwrap_or_else(|| panic!("no autopilot report in:\n{err}"));
     let i = line
         .find(what)

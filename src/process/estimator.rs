@@ -49,12 +49,15 @@ impl Stage for EstimatorStage {
         let resets = self.core.gap_resets();
         let estimate = self.core.step(tick, (rate.as_ref(), nav.as_ref()));
         if self.core.gap_resets() > resets {
-            eprintln!(
+            // One write: a line split over several interleaves with the others'.
+            use std::io::Write as _;
+            let line = format!(
                 "thermal-estimator: fresh start at {:.2} s: no measurement for more than \
-                 filter.reset_gap_s ({} s)",
+                 filter.reset_gap_s ({} s)\n",
                 t.sim_time_ns as f64 * 1e-9,
                 self.reset_gap_s
             );
+            let _ = std::io::stderr().write_all(line.as_bytes());
         }
         let Some(estimate) = estimate else {
             return Ok(());

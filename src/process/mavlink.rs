@@ -63,6 +63,16 @@ fn cfg_err(m: impl std::fmt::Display) -> RuntimeError {
 
 type SendFn = Box<dyn FnMut(&[u8]) -> std::io::Result<()> + Send>;
 
+/// Writes one line to standard error in a single write (`eprintln!` may split a line
+/// into several writes, which interleave with the other processes' on a shared pipe).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let line = format!("{}\n", format_args!($($arg)*));
+        let _ = std::io::stderr().write_all(line.as_bytes());
+    }};
+}
+
 /// Wake-ups of the bridge the link thread could not deliver (printed at the end; the
 /// bridge then finds the data at its next timed look, [`HELD_TICK_RECHECK`]).
 static WAKE_FAILURES: AtomicU64 = AtomicU64::new(0);
@@ -425,11 +435,11 @@ impl BridgeShell {
         let link = self.core.link();
         if link != self.shown_link {
             match link {
-                LinkState::Up => eprintln!(
+                LinkState::Up => say!(
                     "mavlink-bridge: link up: autopilot system {}",
                     self.core.autopilot_system().unwrap_or(0)
                 ),
-                LinkState::Lost => eprintln!(
+                LinkState::Lost => say!(
                     "mavlink-bridge: link lost (no HEARTBEAT): commanding stopped, estimates held"
                 ),
                 LinkState::Waiting => {}
@@ -440,13 +450,13 @@ impl BridgeShell {
         if d != self.shown_degradation {
             let now = degradation::describe(d & !self.shown_degradation);
             if !now.is_empty() {
-                eprintln!("mavlink-bridge: Ėa degraded: {}", now.join("; "));
+                say!("mavlink-bridge: Ėa degraded: {}", now.join("; "));
             }
             self.shown_degradation = d;
         }
         let s = self.core.stats();
         if s.frames.unknown_message > self.shown_unknown && self.shown_unknown == 0 {
-            eprintln!(
+            say!(
                 "mavlink-bridge: packets with message ids the ardupilotmega dialect does not \
                  define (id {}): ignored and counted; is the autopilot on another dialect?",
                 s.frames.last_unknown_id.unwrap_or(0)
@@ -454,7 +464,7 @@ impl BridgeShell {
         }
         self.shown_unknown = s.frames.unknown_message;
         if s.frames.v1_frames > 0 && !self.shown_v1 {
-            eprintln!(
+            say!(
                 "mavlink-bridge: the autopilot speaks MAVLink 1 (decoded; MAVLink 2 is \
                  expected: set its SERIALn_PROTOCOL to 2)"
             );
@@ -717,7 +727,7 @@ impl BridgeShell {
     fn print_summary(&self) {
         let s = self.core.stats();
         let f = s.frames;
-        eprintln!(
+        say!(
             "mavlink-bridge: {} frames; refused: {} bad checksum, {} unknown id, {} bad payload; \
              {} MAVLink 1; {} from other systems; {} bad values; {} bytes of noise",
             f.frames,
@@ -729,7 +739,7 @@ impl BridgeShell {
             s.rejected_values,
             f.garbage_bytes
         );
-        eprintln!(
+        say!(
             "mavlink-bridge: commands sent {}, rate-limited {}, refused {}, withheld {}; \
              estimates sent {}; link losses {}; unsent frames {}",
             s.commands_sent,
@@ -742,11 +752,11 @@ impl BridgeShell {
         );
         let missed = WAKE_FAILURES.load(Ordering::Relaxed);
         if missed > 0 {
-            eprintln!("mavlink-bridge: note: {missed} wake-ups from the link thread not delivered");
+            say!("mavlink-bridge: note: {missed} wake-ups from the link thread not delivered");
         }
         let l = sorted_finite(self.latency_ns.iter().copied());
         let ms = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.3} ms", x * 1e-6));
-        eprintln!(
+        say!(
             "mavlink-bridge: telemetry-in to estimate-out  p50 {}  p99 {}  max {}  ({} estimates)",
             ms(percentile_sorted(&l, 50.0)),
             ms(percentile_sorted(&l, 99.0)),
@@ -868,7 +878,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
     for of in [ComponentId::SimPlant.name(), updraft_runtime::LAUNCHER] {
         bus.waker(of)?.notify(wake_id::READY)?;
     }
-    eprintln!(
+    say!(
         "mavlink-bridge: {} on {address}; commands {}",
         if live {
             "live autopilot"
@@ -944,7 +954,7 @@ impl AutopilotLink {
             .and_then(|s| s.connect(to).map(|_| s))
             .and_then(|s| s.set_nonblocking(true).map(|_| s))
             .map_err(|e| RuntimeError::Config(format!("sim-plant: {address}: {e}")))?;
-        eprintln!(
+        say!(
             "sim-plant: simulated autopilot in AUTO: it flies the bench's guidance until a \
              GUIDED reposition comes (run with --mavlink-command to send them)"
         );
@@ -997,7 +1007,7 @@ impl AutopilotLink {
         };
         if self.guided_since_ns.is_none() {
             self.guided_since_ns = Some(tick_time_ns);
-            eprintln!(
+            say!(
                 "sim-plant: simulated autopilot in GUIDED at {:.2} s: it flies the companion's \
                  repositions (L1 loiter)",
                 tick_time_ns as f64 * 1e-9
@@ -1061,7 +1071,7 @@ impl AutopilotLink {
     pub fn print_summary(&mut self) {
         self.drain();
         let l = self.autopilot.log();
-        eprintln!(
+        say!(
             "sim-plant: simulated autopilot received {} heartbeats, {} GUIDED repositions, \
              {} speed changes, {} stream requests, {} estimate values; {} invalid commands, \
              {} refused outside GUIDED, {} refused packets; {} telemetry datagrams not sent; \
@@ -1078,11 +1088,11 @@ impl AutopilotLink {
             self.missed_markers
         );
         match self.guided_since_ns {
-            Some(t) => eprintln!(
+            Some(t) => say!(
                 "sim-plant: simulated autopilot flew GUIDED from {:.2} s",
                 t as f64 * 1e-9
             ),
-            None => eprintln!(
+            None => say!(
                 "sim-plant: simulated autopilot stayed in AUTO (no GUIDED reposition): it \
                  flew the bench's guidance"
             ),
