@@ -111,7 +111,7 @@ impl LiftTrigger {
 
 impl LiftTrigger {
     /// The trigger `[guidance.soar]` configures: its threshold, hold and filter; under
-    /// ArduSoar's rules ([`SoarRules::is_ardusoar`]) the threshold is on the climb of
+    /// ArduSoar's rules ([`updraft_interfaces::SoarRules::is_ardusoar`]) the threshold is on the climb of
     /// a thermalling turn, `trigger_mps` plus [`ardusoar_thermalling_sink_mps`].
     pub fn for_scenario(sc: &Scenario) -> Self {
         let s = &sc.guidance.soar;
