@@ -57,6 +57,9 @@ pub struct ReplayArgs {
     /// Ignore the VAT extension: total energy from height and airspeed.
     #[arg(long)]
     pub no_vario: bool,
+    /// The vario's lag, s: each fix's netto is taken from the reading this much later.
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    pub vario_lag: f64,
     /// Also score against reference thermals (CSV
     /// `utc_s,lat_deg,lon_deg,drift_north_mps,drift_east_mps`).
     #[arg(long, value_name = "CSV")]
@@ -78,7 +81,8 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub json: bool,
     /// The scenario whose estimator settings (`filter.*`), energy mass and seed the
-    /// replay uses (its world and guidance are not used).
+    /// replay uses (its world and guidance are not used); the embedded `replay` if
+    /// omitted.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
 }
@@ -147,6 +151,22 @@ pub struct ReplayReport {
     pub filters: Vec<FilterResult>,
 }
 
+/// The scenario of a replay: `args`' scenario, or without one the embedded `replay`
+/// (the particle filters' settings for a logged flight), with `args`' overrides.
+pub fn replay_scenario(args: &ScenarioArgs) -> Result<Scenario, Error> {
+    if args.scenario.is_some() {
+        return args.load();
+    }
+    ScenarioArgs {
+        scenario: Some(PathBuf::from(REPLAY_SCENARIO)),
+        ..args.clone()
+    }
+    .load()
+}
+
+/// The embedded scenario a replay takes unless given one.
+pub const REPLAY_SCENARIO: &str = "replay";
+
 /// The polar `--polar` names for `flight`.
 pub fn choose_polar(name: &str, flight: &Flight, scenario: &Scenario) -> Result<Polar, Error> {
     match name {
@@ -184,6 +204,7 @@ pub fn load_replay(
     altitude: Altitude,
     no_tas: bool,
     no_vario: bool,
+    vario_lag_s: f64,
     scenario: &Scenario,
 ) -> Result<(Flight, Replay, GeoReference), Error> {
     let flight =
@@ -197,6 +218,10 @@ pub fn load_replay(
     };
     cfg.use_tas = !no_tas;
     cfg.use_vario = !no_vario;
+    if !(vario_lag_s.is_finite() && (0.0..=30.0).contains(&vario_lag_s)) {
+        return Err(format!("--vario-lag {vario_lag_s}: a lag in [0, 30] s").into());
+    }
+    cfg.vario_lag_s = vario_lag_s;
     let replay = Replay::new(&flight, &cfg)
         .ok_or_else(|| format!("{}: the glider never flies in this log", file.display()))?;
     if replay.ticks.is_empty() {
@@ -214,12 +239,12 @@ pub fn load_replay(
 /// The replay `updraft run --replay` runs (every process computes the same one: the
 /// file's own polar choice, pressure altitude, TAS and VAT when present).
 pub fn bench_replay(file: &Path, scenario: &Scenario) -> Result<Replay, Error> {
-    load_replay(file, "auto", Altitude::Auto, false, false, scenario).map(|(_, r, _)| r)
+    load_replay(file, "auto", Altitude::Auto, false, false, 0.0, scenario).map(|(_, r, _)| r)
 }
 
 /// The georeference of [`bench_replay`].
 pub fn bench_geo(file: &Path, scenario: &Scenario) -> Result<GeoReference, Error> {
-    load_replay(file, "auto", Altitude::Auto, false, false, scenario).map(|(_, _, g)| g)
+    load_replay(file, "auto", Altitude::Auto, false, false, 0.0, scenario).map(|(_, _, g)| g)
 }
 
 /// The K2 of `--k2 auto` (W): m g times the replay's netto noise per fix, or the
@@ -248,7 +273,7 @@ fn out_path(out: &Path, kind: EstimatorKind, several: bool) -> PathBuf {
 }
 
 pub fn run(args: ReplayArgs) -> CliResult {
-    let scenario = args.scenario.load()?;
+    let scenario = replay_scenario(&args.scenario)?;
     if args.filters.is_empty() {
         return Err("--filters needs at least one estimator".into());
     }
@@ -266,6 +291,7 @@ pub fn run(args: ReplayArgs) -> CliResult {
         args.altitude,
         args.no_tas,
         args.no_vario,
+        args.vario_lag,
         &scenario,
     )?;
     let parse_wall_s = started.elapsed().as_secs_f64();

@@ -366,7 +366,11 @@ fn lock_bus(bus: &str) -> CliResult<std::fs::File> {
 pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     // The children get the concrete scenario: a draw is resolved once, here, so every
     // process (and the recorder's metadata) has the same thermals.
-    let mut scenario = updraft_models::draw::resolve_draw(&args.scenario.load()?);
+    let base = match &args.replay {
+        Some(_) => crate::replay_cmd::replay_scenario(&args.scenario)?,
+        None => args.scenario.load()?,
+    };
+    let mut scenario = updraft_models::draw::resolve_draw(&base);
     scenario.validate()?;
     let mut replay_ticks = None;
     if let Some(igc) = &args.replay {

@@ -16,9 +16,10 @@ use crate::Error;
 /// with more options of its own can flatten this next to them.
 #[derive(Args, Debug, Clone, Default, PartialEq)]
 pub struct ScenarioArgs {
-    /// An embedded scenario's name (`updraft scenario list`: default, climatology, soaring) or
-    /// a scenario file (TOML; `-` reads standard input; a value with a `/` or ending
-    /// in `.toml` is always a file); the embedded default if omitted.
+    /// An embedded scenario's name (`updraft scenario list`: default, climatology,
+    /// soaring, replay) or a scenario file (TOML; `-` reads standard input; a value
+    /// with a `/` or ending in `.toml` is always a file); the embedded default if
+    /// omitted (`replay`, `run --replay`: the embedded `replay`).
     #[arg(long, value_name = "NAME|FILE")]
     pub scenario: Option<PathBuf>,
     /// Override the scenario's seed.
@@ -92,7 +93,7 @@ mod tests {
         let e = args.load().unwrap_err().to_string();
         assert!(
             e.contains(
-                "\"climatologie\" is neither an embedded scenario (default, climatology, soaring) nor a file"
+                "\"climatologie\" is neither an embedded scenario (default, climatology, soaring, replay) nor a file"
             ),
             "{e}"
         );

@@ -101,7 +101,9 @@ fn a_bad_draw_key_is_refused_with_the_key_named() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("neither an embedded scenario (default, climatology, soaring) nor a file"),
+        err.contains(
+            "neither an embedded scenario (default, climatology, soaring, replay) nor a file"
+        ),
         "{err}"
     );
 }

@@ -22,7 +22,7 @@ impl Embedded {
 }
 
 /// Every embedded scenario, `default` first.
-pub const EMBEDDED: [Embedded; 3] = [
+pub const EMBEDDED: [Embedded; 4] = [
     Embedded {
         name: "default",
         description: "the paper's simulation: one thermal at Allen's means (zi 1401 m, w* 2.56 m/s), random passes, RAPF 600",
@@ -37,6 +37,11 @@ pub const EMBEDDED: [Embedded; 3] = [
         name: "soaring",
         description: "the soaring loop on its own: 30 min, 4 km, 1-4 drawn thermals with lifetimes, realistic sensors, a random start, the soar state machine",
         toml: include_str!("../scenarios/soaring.toml"),
+    },
+    Embedded {
+        name: "replay",
+        description: "the particle filters' settings for a logged real flight (`updraft replay`'s default): rates in time, drift around the wind, wider and stronger thermals",
+        toml: include_str!("../scenarios/replay.toml"),
     },
 ];
 
@@ -76,7 +81,7 @@ mod tests {
         want.thermal_field.draw = Some(DrawConfig::default());
         assert_eq!(embedded("climatology").unwrap().scenario().unwrap(), want);
         assert!(embedded("nope").is_none());
-        assert_eq!(embedded_names(), "default, climatology, soaring");
+        assert_eq!(embedded_names(), "default, climatology, soaring, replay");
         let s = embedded("soaring").unwrap().scenario().unwrap();
         assert_eq!(s.guidance.mode, crate::GuidanceMode::Soar);
         assert_eq!(s.duration_s, 1800.0);

@@ -712,6 +712,50 @@ pub enum NoiseScale {
     Measurement,
 }
 
+/// Where a newly generated particle (at the start, at injection) takes its drift.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriftPrior {
+    /// Uniform in the disc of the drift cap `filter.max_drift_mps` (the paper's).
+    #[default]
+    Uniform,
+    /// Around the wind the aircraft infers on board (ground velocity minus airspeed
+    /// along the heading, averaged over about a turn), σ `filter.drift_prior_sigma_mps`
+    /// per component: a thermal drifts with the air it rises in.
+    Wind,
+}
+
+/// Around what point the particle filters generate particles (at the start, at
+/// injection), in the disc of `filter.generation_radius_m`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum GenerationCentre {
+    /// The aircraft's position at the update (the paper's).
+    #[default]
+    Aircraft,
+    /// While circling, the centre of the aircraft's recent track in the air (its
+    /// positions less the on-board wind's displacement, averaged over about a turn,
+    /// carried on with the wind): a circling aircraft is around the thermal, not in
+    /// its core. The aircraft's position when that centre is farther than half the
+    /// generation radius (not circling).
+    Track,
+}
+
+/// What the particle filters' per-update rates (`alpha_slow`, `alpha_fast`, the
+/// trust's innovation average) count.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum RateBasis {
+    /// Updates: each update moves an average by its rate α, however long since the
+    /// last (the paper's; with updates every `1 / update_hz` the same as `time`).
+    #[default]
+    Update,
+    /// Time: α is per update period `1 / update_hz`; an update `Δt` after the last
+    /// applies `1 − (1 − α)^(Δt · update_hz)`, so the averages keep their time
+    /// constants when measurements come every 1–8 s (a logged flight's fixes).
+    Time,
+}
+
 /// The estimator and every tunable of MODEL.md.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -766,6 +810,19 @@ pub struct FilterConfig {
     /// logger's pause) starts the estimator afresh at the next measurement, s: the
     /// thermal has moved on unseen. Default 30.
     pub reset_gap_s: f64,
+    /// Drift speed cap of the particle filters, m/s. Default 6 (the simulator's
+    /// thermals drift at most that fast; real ones at up to 10).
+    pub max_drift_mps: f64,
+    /// Where generated particles take their drift. Default `uniform`.
+    pub drift_prior: DriftPrior,
+    /// With `drift_prior = "wind"`: σ of each drift component around the wind, m/s.
+    /// Default 1.
+    pub drift_prior_sigma_mps: f64,
+    /// What `alpha_slow`, `alpha_fast` and the trust's innovation average count.
+    /// Default `update`.
+    pub rate_basis: RateBasis,
+    /// Around what point particles are generated. Default `aircraft`.
+    pub generation_centre: GenerationCentre,
 }
 
 impl FilterConfig {
@@ -802,6 +859,11 @@ impl Default for FilterConfig {
             wstar_gamma_shape: 8.0,
             lock_trust: 0.8,
             reset_gap_s: 30.0,
+            max_drift_mps: crate::physics::MAX_DRIFT_SPEED_MPS,
+            drift_prior: DriftPrior::Uniform,
+            drift_prior_sigma_mps: 1.0,
+            rate_basis: RateBasis::Update,
+            generation_centre: GenerationCentre::Aircraft,
         }
     }
 }
@@ -1447,6 +1509,8 @@ impl Scenario {
         c.gt("filter.wstar_gamma_shape", p.wstar_gamma_shape, 0.0);
         c.within("filter.lock_trust", p.lock_trust, 0.0, 1.0);
         c.gt("filter.reset_gap_s", p.reset_gap_s, 0.0);
+        c.within("filter.max_drift_mps", p.max_drift_mps, 0.1, 30.0);
+        c.ge("filter.drift_prior_sigma_mps", p.drift_prior_sigma_mps, 0.0);
 
         let g = &self.guidance;
         c.gt("guidance.grid_size_m", g.grid_size_m, 0.0);

@@ -79,6 +79,10 @@ pub struct ReplayConfig {
     pub use_tas: bool,
     /// Use the `VAT` extension when present. Default true.
     pub use_vario: bool,
+    /// The vario's lag behind the position, s: each fix's netto is taken from the
+    /// reading this much later (interpolated between fixes), the air at the fix's
+    /// position as a low-passing vario reports it. Default 0.
+    pub vario_lag_s: f64,
 }
 
 impl ReplayConfig {
@@ -91,6 +95,7 @@ impl ReplayConfig {
             max_gap_s: 30.0,
             use_tas: true,
             use_vario: true,
+            vario_lag_s: 0.0,
         }
     }
 }
@@ -241,6 +246,35 @@ impl WindFinder {
     }
 }
 
+/// Takes each tick's netto from `lag_s` later, interpolated linearly between the
+/// ticks around that time (no further than a gap of `max_gap_s`; the last ticks, with
+/// nothing that late, keep their own), and sets the total-energy climb and the
+/// accelerometer reading to match.
+fn shift_netto(ticks: &mut [ReplayTick], lag_s: f64, max_gap_s: f64) {
+    let netto: Vec<(f64, f64)> = ticks.iter().map(|t| (t.utc_s, t.netto_mps)).collect();
+    let mut j = 0;
+    for t in ticks.iter_mut() {
+        let target = t.utc_s + lag_s;
+        while j + 1 < netto.len() && netto[j + 1].0 <= target {
+            j += 1;
+        }
+        let Some(&(t1, n1)) = netto.get(j + 1) else {
+            continue;
+        };
+        let (t0, n0) = netto[j];
+        if t1 - t0 > max_gap_s || t0 + 1e-9 < t.utc_s - max_gap_s {
+            continue;
+        }
+        let f = ((target - t0) / (t1 - t0)).clamp(0.0, 1.0);
+        let shifted = n0 + f * (n1 - n0);
+        let climb = -t.nav.velocity_ned_mps[2];
+        let te = shifted - t.sink_mps;
+        t.netto_mps = shifted;
+        t.te_climb_mps = te;
+        t.air.body_x_accel_mps2 = G_MPS2 * (te - climb) / t.air.airspeed_mps.max(1e-3);
+    }
+}
+
 impl Replay {
     /// Replays `flight` with `config`. `None` if the flight never flies (no chord at
     /// [`FLYING_SPEED_MPS`]).
@@ -355,6 +389,9 @@ impl Replay {
                 wind_ne_mps: w,
             });
             prev = Some((f.time_s, p, h, Some(va), Some(psi)));
+        }
+        if config.vario_lag_s > 0.0 && config.vario_lag_s.is_finite() {
+            shift_netto(&mut ticks, config.vario_lag_s, config.max_gap_s);
         }
         counts.ticks = ticks.len() as u64;
         Some(Self {

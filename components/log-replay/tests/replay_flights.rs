@@ -169,3 +169,41 @@ fn the_replay_is_deterministic_and_its_log_carries_the_georeference() {
     assert_eq!(score.phases.len(), 28);
     assert!(score.estimate.count > 100);
 }
+
+#[test]
+fn the_vario_lag_takes_each_netto_from_the_reading_that_much_later() {
+    // new_zealand logs a fix every 1-3 s: with a lag of 2 s each tick's netto is the
+    // unshifted netto interpolated 2 s later, and the energy estimator still yields
+    // m g times it; positions and times are unchanged.
+    let f = flight("new_zealand.igc");
+    let r0 = replay(&f);
+    let mut cfg = ReplayConfig::new(GliderPolar::by_name("ls8-15m").unwrap().polar(), 2.5);
+    cfg.vario_lag_s = 2.0;
+    let r = Replay::new(&f, &cfg).unwrap();
+    assert_eq!(r.ticks.len(), r0.ticks.len());
+    let mut checked = 0;
+    for (k, (a, b)) in r.ticks.iter().zip(&r0.ticks).enumerate() {
+        assert_eq!(a.nav, b.nav);
+        let Some(j) = r0.ticks[k..].windows(2).position(|w| {
+            w[0].utc_s <= a.utc_s + 2.0
+                && a.utc_s + 2.0 < w[1].utc_s
+                && w[1].utc_s - a.utc_s <= 10.0
+        }) else {
+            continue;
+        };
+        let (t0, t1) = (&r0.ticks[k + j], &r0.ticks[k + j + 1]);
+        let f = (a.utc_s + 2.0 - t0.utc_s) / (t1.utc_s - t0.utc_s);
+        let want = t0.netto_mps + f * (t1.netto_mps - t0.netto_mps);
+        assert!((a.netto_mps - want).abs() < 1e-9, "tick {k}");
+        assert!((a.te_climb_mps + a.sink_mps - a.netto_mps).abs() < 1e-9);
+        checked += 1;
+    }
+    assert!(checked > 5000, "{checked}");
+    let (e, index, _) = energies(&r, &Scenario::default());
+    for (t, i) in r.ticks.iter().zip(&index) {
+        if let Some(i) = i {
+            let want = 2.5 * G_MPS2 * t.netto_mps;
+            assert!((e[*i].energy_rate_w - want).abs() < 1e-6 * want.abs().max(1.0));
+        }
+    }
+}

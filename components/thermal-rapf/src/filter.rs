@@ -111,14 +111,14 @@ use std::time::Instant;
 
 use nalgebra::Matrix6;
 use rand::{RngExt, SeedableRng};
-use rand_distr::{Distribution, Gamma};
+use rand_distr::{Distribution, Gamma, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use updraft_interfaces::{
-    EnergyRate, EstimatorKind, FilterConfig, Header, NavState, NoiseScale, Particle,
-    ThermalEstimate,
+    DriftPrior, EnergyRate, EstimatorKind, FilterConfig, GenerationCentre, Header, NavState,
+    NoiseScale, Particle, RateBasis, ThermalEstimate,
 };
 use updraft_models::G_MPS2;
-use updraft_models::updraft::{MAX_DRIFT_SPEED_MPS, UpdraftModel};
+use updraft_models::updraft::UpdraftModel;
 
 use crate::batch::{self, BellTable};
 use crate::gauss::Gauss;
@@ -146,6 +146,14 @@ pub const TRUST_FIT_SCALE: f64 = 8.0;
 pub const TRUST_NIS_ALPHA: f64 = 0.02;
 /// With `filter.adaptive_noise`, the most σ is widened: a factor √ of this.
 pub const MAX_NOISE_INFLATION2: f64 = 100.0;
+/// Time constant of the on-board wind average of `filter.drift_prior = "wind"`, s:
+/// about one thermalling turn, over which the heading and airspeed errors of single
+/// measurements cancel.
+pub const WIND_AVERAGE_S: f64 = 30.0;
+/// Time constant of each of the two cascaded averages of the track's centre in the air
+/// (`filter.generation_centre = "track"`), s: together they leave ≈ 9 % of a 30 s
+/// circle's radius.
+pub const TRACK_AVERAGE_S: f64 = 15.0;
 
 /// Struct-of-arrays particle states.
 #[derive(Debug, Clone)]
@@ -227,6 +235,23 @@ pub struct ThermalFilter {
     zi_prior: Gamma<f64>,
     wstar_prior: Gamma<f64>,
     lock_trust: f64,
+    /// Drift speed cap, m/s, and its square.
+    max_drift_mps: f64,
+    max_drift2: f64,
+    drift_prior: DriftPrior,
+    drift_prior_sigma_mps: f64,
+    rate_basis: RateBasis,
+    /// The on-board wind average (north, east, m/s) and the time of its last sample,
+    /// ns (`drift_prior = "wind"` only).
+    wind_ne_mps: [f64; 2],
+    wind_time_ns: Option<u64>,
+    generation_centre: GenerationCentre,
+    /// The wind's displacement since the first measurement, north/east m, and the two
+    /// cascaded averages of the aircraft's position less it (`generation_centre =
+    /// "track"` only).
+    wind_offset_m: [f64; 2],
+    track_avg1_m: [f64; 2],
+    track_avg2_m: [f64; 2],
 
     rng: Pcg64Mcg,
     /// Bulk normals of propagation and regularization.
@@ -307,13 +332,6 @@ fn unit_disc(rng: &mut Pcg64Mcg) -> (f64, f64) {
     }
 }
 
-/// Caps the drift speed at 6 m/s by scaling (the jitter's rule).
-#[inline(always)]
-fn cap_drift(u: f64, v: f64) -> (f64, f64) {
-    const MAX2: f64 = MAX_DRIFT_SPEED_MPS * MAX_DRIFT_SPEED_MPS;
-    regularize::cap_speed(u, v, MAX_DRIFT_SPEED_MPS, MAX2, 1.0)
-}
-
 impl ThermalFilter {
     /// A filter with `config`'s tunables (assumed validated by `Scenario::validate`;
     /// values that would break the filter are replaced: `N ≥ 1`, a non-positive rate
@@ -335,6 +353,7 @@ impl ThermalFilter {
         let n = (config.particles.max(1)) as usize;
         let update_hz = positive_or(config.update_hz, d.update_hz);
         let period_ns = ((1.0e9 / update_hz).round() as u64).max(1);
+        let max_drift_mps = positive_or(config.max_drift_mps, d.max_drift_mps);
         let gamma = |mean: f64, shape: f64, dm: f64, ds: f64| {
             let (mean, shape) = (positive_or(mean, dm), positive_or(shape, ds));
             Gamma::new(shape, mean / shape)
@@ -373,6 +392,17 @@ impl ThermalFilter {
                 d.wstar_gamma_shape,
             ),
             lock_trust: finite_or(config.lock_trust, d.lock_trust).clamp(0.0, 1.0),
+            max_drift_mps,
+            max_drift2: max_drift_mps * max_drift_mps,
+            drift_prior: config.drift_prior,
+            drift_prior_sigma_mps: finite_or(config.drift_prior_sigma_mps, 0.0).max(0.0),
+            rate_basis: config.rate_basis,
+            wind_ne_mps: [0.0; 2],
+            wind_time_ns: None,
+            generation_centre: config.generation_centre,
+            wind_offset_m: [0.0; 2],
+            track_avg1_m: [0.0; 2],
+            track_avg2_m: [0.0; 2],
             rng: Pcg64Mcg::seed_from_u64(seed),
             // The normal generator's four seeds: derived from the filter seed by a fixed
             // odd-constant offset per lane (splitmix-like; any distinct seeds do).
@@ -437,6 +467,11 @@ impl ThermalFilter {
         }
         self.last_time_ns = Some(t_ns);
         if self.accept(energy, nav) {
+            if self.drift_prior == DriftPrior::Wind
+                || self.generation_centre == GenerationCentre::Track
+            {
+                self.track_wind(t_ns, energy.airspeed_mps, nav);
+            }
             let b = &mut self.block;
             b.count += 1;
             b.z_w += energy.energy_rate_w;
@@ -462,6 +497,68 @@ impl ThermalFilter {
         Some(est)
     }
 
+    /// Adds one measurement's wind (ground velocity minus the airspeed along the
+    /// heading) to the exponential average of [`WIND_AVERAGE_S`]; a non-finite or
+    /// implausible (above the drift cap's double) sample is left out.
+    fn track_wind(&mut self, t_ns: u64, airspeed_mps: f64, nav: &NavState) {
+        let yaw = nav.euler_rad[2];
+        let w = [
+            nav.velocity_ned_mps[0] - airspeed_mps * yaw.cos(),
+            nav.velocity_ned_mps[1] - airspeed_mps * yaw.sin(),
+        ];
+        if !(w[0].is_finite() && w[1].is_finite()) || w[0].hypot(w[1]) > 2.0 * self.max_drift_mps {
+            return;
+        }
+        let dt = self
+            .wind_time_ns
+            .map(|t0| t_ns.saturating_sub(t0) as f64 * 1e-9);
+        let first = dt.is_none();
+        let dt = dt.unwrap_or(0.0);
+        let k = if first {
+            1.0
+        } else {
+            1.0 - (-dt / WIND_AVERAGE_S).exp()
+        };
+        self.wind_time_ns = Some(t_ns);
+        for (a, x) in self.wind_ne_mps.iter_mut().zip(w) {
+            *a += k * (x - *a);
+        }
+        if self.generation_centre == GenerationCentre::Track {
+            let kt = if first {
+                1.0
+            } else {
+                1.0 - (-dt / TRACK_AVERAGE_S).exp()
+            };
+            for c in 0..2 {
+                self.wind_offset_m[c] += self.wind_ne_mps[c] * dt;
+                let q = nav.position_ned_m[c] - self.wind_offset_m[c];
+                self.track_avg1_m[c] += kt * (q - self.track_avg1_m[c]);
+                self.track_avg2_m[c] += kt * (self.track_avg1_m[c] - self.track_avg2_m[c]);
+            }
+        }
+    }
+
+    /// Where particles are generated for an aircraft at (`ax`, `ay`): see
+    /// [`GenerationCentre`].
+    fn generation_point(&self, ax: f64, ay: f64) -> (f64, f64) {
+        if self.generation_centre == GenerationCentre::Aircraft || self.wind_time_ns.is_none() {
+            return (ax, ay);
+        }
+        let cx = self.track_avg2_m[0] + self.wind_offset_m[0];
+        let cy = self.track_avg2_m[1] + self.wind_offset_m[1];
+        if (cx - ax).hypot(cy - ay) <= 0.5 * self.generation_radius_m {
+            (cx, cy)
+        } else {
+            (ax, ay)
+        }
+    }
+
+    /// Caps the drift speed at the filter's cap by scaling (the jitter's rule).
+    #[inline(always)]
+    fn cap_drift(&self, u: f64, v: f64) -> (f64, f64) {
+        regularize::cap_speed(u, v, self.max_drift_mps, self.max_drift2, 1.0)
+    }
+
     fn accept(&self, e: &EnergyRate, nav: &NavState) -> bool {
         let max_rate = self.mass_kg * G_MPS2 * MAX_NETTO_MPS;
         let p = nav.position_ned_m;
@@ -479,16 +576,28 @@ impl ThermalFilter {
 
     /// Draws a new particle around the aircraft into slot `i` of `p`: the centre
     /// uniform in the disc of the generation radius, the drift uniform in the disc of
-    /// the speed cap, `zi` and `w*` from their priors.
+    /// the speed cap (or around the on-board wind, `drift_prior = "wind"`), `zi` and
+    /// `w*` from their priors.
     fn generate(&mut self, i: usize, ax: f64, ay: f64) {
         let (dx, dy) = unit_disc(&mut self.rng);
-        let (du, dv) = unit_disc(&mut self.rng);
+        let (u, v) = match self.drift_prior {
+            DriftPrior::Uniform => {
+                let (du, dv) = unit_disc(&mut self.rng);
+                (self.max_drift_mps * du, self.max_drift_mps * dv)
+            }
+            DriftPrior::Wind => {
+                let nu: f64 = StandardNormal.sample(&mut self.rng);
+                let nv: f64 = StandardNormal.sample(&mut self.rng);
+                let s = self.drift_prior_sigma_mps;
+                self.cap_drift(self.wind_ne_mps[0] + s * nu, self.wind_ne_mps[1] + s * nv)
+            }
+        };
         let zi: f64 = self.zi_prior.sample(&mut self.rng);
         let ws: f64 = self.wstar_prior.sample(&mut self.rng);
         self.p.x[i] = ax + self.generation_radius_m * dx;
         self.p.y[i] = ay + self.generation_radius_m * dy;
-        self.p.u[i] = MAX_DRIFT_SPEED_MPS * du;
-        self.p.v[i] = MAX_DRIFT_SPEED_MPS * dv;
+        self.p.u[i] = u;
+        self.p.v[i] = v;
         self.p.zi[i] = regularize::reflect_above(zi, ZI_FLOOR_M);
         self.p.ws[i] = regularize::reflect_above(ws, WSTAR_FLOOR_MPS);
     }
@@ -541,7 +650,13 @@ impl ThermalFilter {
             let sd = uv_var.sqrt();
             let (eu, ev) = euv.split_at(n);
             for i in 0..n {
-                (u[i], v[i]) = cap_drift(u[i] + sd * eu[i], v[i] + sd * ev[i]);
+                (u[i], v[i]) = regularize::cap_speed(
+                    u[i] + sd * eu[i],
+                    v[i] + sd * ev[i],
+                    self.max_drift_mps,
+                    self.max_drift2,
+                    1.0,
+                );
             }
         }
     }
@@ -560,6 +675,21 @@ impl ThermalFilter {
             mass_kg: self.mass_kg,
         };
         let t_ns = header.sim_time_ns;
+        // Update periods since the last update: what the averages' rates count with
+        // `rate_basis = "time"`.
+        let periods = match (self.rate_basis, self.last_update_ns) {
+            (RateBasis::Time, Some(last)) => {
+                t_ns.saturating_sub(last) as f64 / self.period_ns as f64
+            }
+            _ => 1.0,
+        };
+        let rate = |alpha: f64| {
+            if periods == 1.0 {
+                alpha
+            } else {
+                1.0 - (1.0 - alpha).powf(periods)
+            }
+        };
         self.uv_var = 0.0;
         if !self.initialised {
             self.regenerate_all(ac.x_m, ac.y_m);
@@ -663,8 +793,8 @@ impl ThermalFilter {
                 self.log_w_slow = log_w_avg;
                 self.log_w_fast = log_w_avg;
             } else {
-                self.log_w_slow = log_mix(self.log_w_slow, log_w_avg, self.alpha_slow);
-                self.log_w_fast = log_mix(self.log_w_fast, log_w_avg, self.alpha_fast);
+                self.log_w_slow = log_mix(self.log_w_slow, log_w_avg, rate(self.alpha_slow));
+                self.log_w_fast = log_mix(self.log_w_fast, log_w_avg, rate(self.alpha_fast));
             }
         }
 
@@ -687,7 +817,7 @@ impl ThermalFilter {
         self.nis_avg = if self.seq == 0 {
             nis
         } else {
-            self.nis_avg + TRUST_NIS_ALPHA * (nis - self.nis_avg)
+            self.nis_avg + rate(TRUST_NIS_ALPHA) * (nis - self.nis_avg)
         };
         let ratio = (self.log_w_fast - self.log_w_slow).exp();
         let spread = (cov[(0, 0)] + cov[(1, 1)]).max(0.0).sqrt();
@@ -747,7 +877,8 @@ impl ThermalFilter {
         if self.kind.is_adaptive() {
             let p_inject = (1.0 - ratio).max(0.0);
             if p_inject > 0.0 && p_inject.is_finite() {
-                injected = self.inject(p_inject, ac.x_m, ac.y_m);
+                let (gx, gy) = self.generation_point(ac.x_m, ac.y_m);
+                injected = self.inject(p_inject, gx, gy);
             }
         }
 
@@ -847,7 +978,7 @@ impl ThermalFilter {
             self.p.cols().map(|c| &c[..n]),
             self.q.cols_mut(),
             regularize::JitterLimits {
-                max_speed_mps: MAX_DRIFT_SPEED_MPS,
+                max_speed_mps: self.max_drift_mps,
                 zi_floor_m: ZI_FLOOR_M,
                 wstar_floor_mps: WSTAR_FLOOR_MPS,
             },

@@ -639,3 +639,102 @@ fn adaptive_noise_injects_less_on_a_gusty_thermal_and_still_converges() {
     assert!(inj_on < 0.8 * inj_off, "{msg}");
     assert!(err_on < err_off && err_on < 12.0, "{msg}");
 }
+
+/// A measurement at `t_s` of an aircraft at `pos` (north, east, height) flying at
+/// `va` m/s along `yaw` in a wind `wind` (north, east), measuring `ea` W.
+fn measurement(
+    t_s: f64,
+    pos: [f64; 3],
+    yaw: f64,
+    va: f64,
+    wind: [f64; 2],
+    ea: f64,
+) -> (updraft_interfaces::EnergyRate, updraft_interfaces::NavState) {
+    let header = updraft_interfaces::Header {
+        sim_time_ns: (t_s * 1e9).round() as u64,
+        ..Default::default()
+    };
+    let nav = updraft_interfaces::NavState {
+        header,
+        position_ned_m: [pos[0], pos[1], -pos[2]],
+        velocity_ned_mps: [va * yaw.cos() + wind[0], va * yaw.sin() + wind[1], 0.0],
+        euler_rad: [0.0, 0.0, yaw],
+        body_rates_radps: [0.0; 3],
+    };
+    let energy = updraft_interfaces::EnergyRate {
+        header,
+        energy_rate_w: ea,
+        airspeed_mps: va,
+        ..Default::default()
+    };
+    (energy, nav)
+}
+
+#[test]
+fn drift_prior_wind_generates_drifts_around_the_on_board_wind() {
+    // An aircraft at 28 m/s in a 7 m/s wind: the cloud generated at the first update
+    // has the wind's drift (σ 1 m/s a component), above the default cap of 6 m/s; the
+    // uniform prior's is centred on 0 and capped at 6.
+    let wind = [5.0, -5.0];
+    let first_cloud = |cfg: &FilterConfig| {
+        let mut f = ThermalFilter::new(cfg, 2.5, 3);
+        let (e, n) = measurement(0.0, [0.0, 0.0, 800.0], 1.0, 28.0, wind, 50.0);
+        assert!(f.handle(&e, &n).is_some());
+        let mut cloud = Vec::new();
+        f.cloud(usize::MAX, &mut cloud);
+        let n = cloud.len() as f64;
+        let mean =
+            |g: fn(&updraft_interfaces::Particle) -> f64| cloud.iter().map(g).sum::<f64>() / n;
+        let (mu, mv) = (mean(|p| p.u_mps), mean(|p| p.v_mps));
+        let su = (cloud.iter().map(|p| (p.u_mps - mu).powi(2)).sum::<f64>() / n).sqrt();
+        let fastest = cloud
+            .iter()
+            .map(|p| p.u_mps.hypot(p.v_mps))
+            .fold(0.0, f64::max);
+        (mu, mv, su, fastest)
+    };
+    let mut cfg = config(EstimatorKind::Rapf, 2000);
+    cfg.drift_prior = updraft_interfaces::DriftPrior::Wind;
+    cfg.max_drift_mps = 12.0;
+    let (mu, mv, su, fastest) = first_cloud(&cfg);
+    assert!(
+        (mu - wind[0]).hypot(mv - wind[1]) < 0.1,
+        "drift ({mu:.2}, {mv:.2}) against the wind {wind:?}"
+    );
+    assert!((su - 1.0).abs() < 0.1, "σ {su:.2}");
+    assert!(fastest <= 12.0 + 1e-9 && fastest > 6.0, "{fastest}");
+    let (mu, mv, _, fastest) = first_cloud(&config(EstimatorKind::Rapf, 2000));
+    assert!(mu.hypot(mv) < 0.3, "uniform prior: ({mu:.2}, {mv:.2})");
+    assert!(fastest <= 6.0 + 1e-9, "{fastest}");
+}
+
+#[test]
+fn time_rate_basis_is_the_update_basis_at_the_update_rate_and_keeps_time_constants() {
+    // Every 0.2 s (the update period at 5 Hz) both bases give the same estimates, bit
+    // for bit; with a fix every 8 s the time basis forgets a bad stretch 40 times as
+    // fast per update, so its trust recovers where the update basis' lingers.
+    let run = |cfg: &FilterConfig, dt: f64, n: usize| {
+        let mut f = ThermalFilter::new(cfg, 2.5, 9);
+        let mut out = Vec::new();
+        for k in 0..n {
+            let t = dt * k as f64;
+            let a = t * 0.2;
+            let pos = [100.0 * a.sin(), -100.0 * a.cos(), 600.0];
+            // 40 W everywhere: a measurement the cloud mostly cannot explain, then 0.
+            let ea = if k < n / 2 { 40.0 } else { 0.0 };
+            let (e, nav) = measurement(t, pos, a, 20.0, [0.0; 2], ea);
+            if let Some(mut e) = f.handle(&e, &nav) {
+                e.update_time_us = 0.0;
+                out.push(e);
+            }
+        }
+        out
+    };
+    let upd = config(EstimatorKind::Rapf, 300);
+    let mut time = upd.clone();
+    time.rate_basis = updraft_interfaces::RateBasis::Time;
+    assert_eq!(run(&upd, 0.2, 200), run(&time, 0.2, 200));
+    let (a, b) = (run(&upd, 8.0, 40), run(&time, 8.0, 40));
+    assert_eq!(a.len(), b.len());
+    assert_ne!(a, b, "8 s apart, the bases differ");
+}
