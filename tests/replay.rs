@@ -253,3 +253,51 @@ fn the_bench_replays_a_flight_as_the_in_process_replay_does() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--replay runs in lockstep only"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_rapf_with_the_replay_scenario_beats_persistence_on_real_flights() {
+    // The embedded `replay` scenario (the default of `updraft replay`), seed 1: the
+    // RAPF's predictive median on olsztyn is 83.5 m and on new_zealand 62.9 m, each
+    // well below the persistence baseline (127.8, 176.6 m); with the simulator's
+    // filter settings (`--scenario default`) 117.1 and 106.9 m.
+    let dir = std::env::temp_dir().join(format!("updraft-replay-rapf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rapf = |name: &str, scenario: Option<&str>| {
+        let igc = format!("{}/tests/data/igc/{name}.igc", env!("CARGO_MANIFEST_DIR"));
+        let out = dir.join(format!("{name}.mcap"));
+        let mut args = vec![
+            "replay".to_string(),
+            igc,
+            "--filters".into(),
+            "rapf".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "--force".into(),
+            "--json".into(),
+        ];
+        if let Some(s) = scenario {
+            args.extend(["--scenario".to_string(), s.to_string()]);
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let j: serde_json::Value = serde_json::from_slice(&updraft(&args).stdout).unwrap();
+        let s = &j["filters"][0]["score"];
+        (
+            s["estimate"]["median_m"].as_f64().unwrap(),
+            s["persistence"]["median_m"].as_f64().unwrap(),
+        )
+    };
+    for (name, most_m) in [("olsztyn", 100.0), ("new_zealand", 80.0)] {
+        let (med, pers) = rapf(name, None);
+        assert!(med <= most_m, "{name}: RAPF median {med:.1} m > {most_m} m");
+        assert!(
+            med < 0.75 * pers,
+            "{name}: RAPF median {med:.1} m against persistence {pers:.1} m"
+        );
+        let (sim, _) = rapf(name, Some("default"));
+        assert!(
+            sim > most_m,
+            "{name}: the simulator's settings give {sim:.1} m, the replay's {med:.1} m"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
