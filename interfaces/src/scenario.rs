@@ -725,22 +725,6 @@ pub enum DriftPrior {
     Wind,
 }
 
-/// Around what point the particle filters generate particles (at the start, at
-/// injection), in the disc of `filter.generation_radius_m`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum GenerationCentre {
-    /// The aircraft's position at the update (the paper's).
-    #[default]
-    Aircraft,
-    /// While circling, the centre of the aircraft's recent track in the air (its
-    /// positions less the on-board wind's displacement, averaged over about a turn,
-    /// carried on with the wind): a circling aircraft is around the thermal, not in
-    /// its core. The aircraft's position when that centre is farther than half the
-    /// generation radius (not circling).
-    Track,
-}
-
 /// What the particle filters' per-update rates (`alpha_slow`, `alpha_fast`, the
 /// trust's innovation average) count.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -821,8 +805,6 @@ pub struct FilterConfig {
     /// What `alpha_slow`, `alpha_fast` and the trust's innovation average count.
     /// Default `update`.
     pub rate_basis: RateBasis,
-    /// Around what point particles are generated. Default `aircraft`.
-    pub generation_centre: GenerationCentre,
 }
 
 impl FilterConfig {
@@ -863,7 +845,6 @@ impl Default for FilterConfig {
             drift_prior: DriftPrior::Uniform,
             drift_prior_sigma_mps: 1.0,
             rate_basis: RateBasis::Update,
-            generation_centre: GenerationCentre::Aircraft,
         }
     }
 }

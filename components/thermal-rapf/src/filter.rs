@@ -114,8 +114,8 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Gamma, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use updraft_interfaces::{
-    DriftPrior, EnergyRate, EstimatorKind, FilterConfig, GenerationCentre, Header, NavState,
-    NoiseScale, Particle, RateBasis, ThermalEstimate,
+    DriftPrior, EnergyRate, EstimatorKind, FilterConfig, Header, NavState, NoiseScale, Particle,
+    RateBasis, ThermalEstimate,
 };
 use updraft_models::G_MPS2;
 use updraft_models::updraft::UpdraftModel;
@@ -150,10 +150,6 @@ pub const MAX_NOISE_INFLATION2: f64 = 100.0;
 /// about one thermalling turn, over which the heading and airspeed errors of single
 /// measurements cancel.
 pub const WIND_AVERAGE_S: f64 = 30.0;
-/// Time constant of each of the two cascaded averages of the track's centre in the air
-/// (`filter.generation_centre = "track"`), s: together they leave ≈ 9 % of a 30 s
-/// circle's radius.
-pub const TRACK_AVERAGE_S: f64 = 15.0;
 
 /// Struct-of-arrays particle states.
 #[derive(Debug, Clone)]
@@ -245,13 +241,6 @@ pub struct ThermalFilter {
     /// ns (`drift_prior = "wind"` only).
     wind_ne_mps: [f64; 2],
     wind_time_ns: Option<u64>,
-    generation_centre: GenerationCentre,
-    /// The wind's displacement since the first measurement, north/east m, and the two
-    /// cascaded averages of the aircraft's position less it (`generation_centre =
-    /// "track"` only).
-    wind_offset_m: [f64; 2],
-    track_avg1_m: [f64; 2],
-    track_avg2_m: [f64; 2],
 
     rng: Pcg64Mcg,
     /// Bulk normals of propagation and regularization.
@@ -399,10 +388,6 @@ impl ThermalFilter {
             rate_basis: config.rate_basis,
             wind_ne_mps: [0.0; 2],
             wind_time_ns: None,
-            generation_centre: config.generation_centre,
-            wind_offset_m: [0.0; 2],
-            track_avg1_m: [0.0; 2],
-            track_avg2_m: [0.0; 2],
             rng: Pcg64Mcg::seed_from_u64(seed),
             // The normal generator's four seeds: derived from the filter seed by a fixed
             // odd-constant offset per lane (splitmix-like; any distinct seeds do).
@@ -467,9 +452,7 @@ impl ThermalFilter {
         }
         self.last_time_ns = Some(t_ns);
         if self.accept(energy, nav) {
-            if self.drift_prior == DriftPrior::Wind
-                || self.generation_centre == GenerationCentre::Track
-            {
+            if self.drift_prior == DriftPrior::Wind {
                 self.track_wind(t_ns, energy.airspeed_mps, nav);
             }
             let b = &mut self.block;
@@ -509,47 +492,13 @@ impl ThermalFilter {
         if !(w[0].is_finite() && w[1].is_finite()) || w[0].hypot(w[1]) > 2.0 * self.max_drift_mps {
             return;
         }
-        let dt = self
-            .wind_time_ns
-            .map(|t0| t_ns.saturating_sub(t0) as f64 * 1e-9);
-        let first = dt.is_none();
-        let dt = dt.unwrap_or(0.0);
-        let k = if first {
-            1.0
-        } else {
-            1.0 - (-dt / WIND_AVERAGE_S).exp()
+        let k = match self.wind_time_ns {
+            None => 1.0,
+            Some(t0) => 1.0 - (-(t_ns.saturating_sub(t0) as f64 * 1e-9) / WIND_AVERAGE_S).exp(),
         };
         self.wind_time_ns = Some(t_ns);
         for (a, x) in self.wind_ne_mps.iter_mut().zip(w) {
             *a += k * (x - *a);
-        }
-        if self.generation_centre == GenerationCentre::Track {
-            let kt = if first {
-                1.0
-            } else {
-                1.0 - (-dt / TRACK_AVERAGE_S).exp()
-            };
-            for c in 0..2 {
-                self.wind_offset_m[c] += self.wind_ne_mps[c] * dt;
-                let q = nav.position_ned_m[c] - self.wind_offset_m[c];
-                self.track_avg1_m[c] += kt * (q - self.track_avg1_m[c]);
-                self.track_avg2_m[c] += kt * (self.track_avg1_m[c] - self.track_avg2_m[c]);
-            }
-        }
-    }
-
-    /// Where particles are generated for an aircraft at (`ax`, `ay`): see
-    /// [`GenerationCentre`].
-    fn generation_point(&self, ax: f64, ay: f64) -> (f64, f64) {
-        if self.generation_centre == GenerationCentre::Aircraft || self.wind_time_ns.is_none() {
-            return (ax, ay);
-        }
-        let cx = self.track_avg2_m[0] + self.wind_offset_m[0];
-        let cy = self.track_avg2_m[1] + self.wind_offset_m[1];
-        if (cx - ax).hypot(cy - ay) <= 0.5 * self.generation_radius_m {
-            (cx, cy)
-        } else {
-            (ax, ay)
         }
     }
 
@@ -877,8 +826,7 @@ impl ThermalFilter {
         if self.kind.is_adaptive() {
             let p_inject = (1.0 - ratio).max(0.0);
             if p_inject > 0.0 && p_inject.is_finite() {
-                let (gx, gy) = self.generation_point(ac.x_m, ac.y_m);
-                injected = self.inject(p_inject, gx, gy);
+                injected = self.inject(p_inject, ac.x_m, ac.y_m);
             }
         }
 
