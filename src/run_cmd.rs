@@ -91,7 +91,8 @@ pub struct RunArgs {
     pub mavlink_loopback: bool,
     /// Replay a logged flight (IGC) in place of sim-plant and sensor-bridge: one
     /// log-replay process publishes its nav and air data fix by fix; every other
-    /// process is unchanged (lockstep only; the particle filters' K2 from the flight's
+    /// process is unchanged (lockstep only; the embedded `replay` scenario unless
+    /// `--scenario` is given, and the particle filters' K2 from the flight's
     /// netto noise, as `updraft replay --k2 auto`; no estimator restarts; no particle
     /// cloud: at one tick per fix, 1–9 s of sim time, it would come every tick).
     #[arg(long, value_name = "FILE.igc", conflicts_with_all = ["mavlink", "mavlink_loopback"])]
