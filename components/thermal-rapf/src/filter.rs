@@ -92,11 +92,25 @@
 //! - `c_spread = 1 / (1 + (s / (0.25 r2))²)` with `s = √(Sxx + Syy)` the cloud's RMS
 //!   horizontal spread and `r2` the estimated radius: a cloud much tighter than the
 //!   thermal is localised (0.5 at a spread of a quarter radius);
-//! - `c_fit = exp(−ν̄² / 8)`, `ν̄²` an exponential average (α = 0.02 per update, ≈ 10 s, longer than the gaps between passes)
+//! - `c_fit = exp(−ν̄² / 8)`, `ν̄²` an exponential average (α = 0.02 per update, ≈ 10 s at
+//!   5 Hz, longer than the gaps between passes; per update period with
+//!   `filter.rate_basis = "time"`, below)
 //!   of the squared normalised innovation `((z − ĥ⁻) / σ)²` of the prior
 //!   predictive mean ĥ⁻ (`σ` of the noise scale: `σ(z)`, or `σ(ĥ⁻)` for `prediction`): a tight cloud in the wrong place mispredicts the measurements;
 //! - `c_health = min(1, w_fast / w_slow)`: the recent likelihood has fallen behind the
 //!   long-run one when the thermal is being lost.
+//!
+//! **Rate basis** (`filter.rate_basis`): `update` (default) moves `w_slow`, `w_fast`
+//! and `ν̄²` by their rate at every update; `time` counts the rates per update period
+//! `T`, an update `Δt` after the last applying `1 − (1 − α)^(Δt / T)`, which keeps
+//! their time constants when measurements come every 1–8 s (a logged flight's fixes)
+//! and is the same at one update per `T`.
+//!
+//! **Drift prior** (`filter.drift_prior`): generated particles take their drift
+//! uniform in the disc of `filter.max_drift_mps` (default), or `wind`: the wind the
+//! aircraft infers on board (ground velocity minus the airspeed along the heading,
+//! averaged over [`WIND_AVERAGE_S`]) plus `N(0, filter.drift_prior_sigma_mps²)` per
+//! component, capped.
 //!
 //! `locked = trust ≥ filter.lock_trust`. The scale constants are first guesses, to be
 //! calibrated by the campaign (trust is only useful if high trust means a small error).
