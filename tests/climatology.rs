@@ -28,7 +28,11 @@ fn scenario_list_names_both_embedded_scenarios() {
         .lines()
         .map(|l| l.split_whitespace().next().unwrap())
         .collect();
-    assert_eq!(names, ["default", "climatology", "soaring"], "{out}");
+    assert_eq!(
+        names,
+        ["default", "climatology", "soaring", "replay"],
+        "{out}"
+    );
     assert!(
         out.lines().all(|l| l.split_whitespace().count() > 3),
         "{out}"
