@@ -93,7 +93,8 @@ pub struct RunArgs {
     pub mavlink_loopback: bool,
     /// Replay a logged flight (IGC) in place of sim-plant and sensor-bridge: one
     /// log-replay process publishes its nav and air data fix by fix; every other
-    /// process is unchanged (lockstep only; the particle filters' K2 from the flight's
+    /// process is unchanged (lockstep only; the embedded `replay` scenario unless
+    /// `--scenario` is given, and the particle filters' K2 from the flight's
     /// netto noise, as `updraft replay --k2 auto`; no estimator restarts; no particle
     /// cloud: at one tick per fix, 1–9 s of sim time, it would come every tick).
     #[arg(long, value_name = "FILE.igc", conflicts_with_all = ["mavlink", "mavlink_loopback"])]
@@ -368,7 +369,11 @@ fn lock_bus(bus: &str) -> CliResult<std::fs::File> {
 pub fn run(args: &RunArgs) -> CliResult<ExitCode> {
     // The children get the concrete scenario: a draw is resolved once, here, so every
     // process (and the recorder's metadata) has the same thermals.
-    let mut scenario = updraft_models::draw::resolve_draw(&args.scenario.load()?);
+    let base = match &args.replay {
+        Some(_) => crate::replay_cmd::replay_scenario(&args.scenario)?,
+        None => args.scenario.load()?,
+    };
+    let mut scenario = updraft_models::draw::resolve_draw(&base);
     scenario.validate()?;
     let mut replay_ticks = None;
     if let Some(igc) = &args.replay {
