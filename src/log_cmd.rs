@@ -447,6 +447,11 @@ pub fn stream_summary(
         }
     }
     summary.messages.recorded = log.message_count();
+    if let Some(f) = &mut summary.faults {
+        f.set_counts(crate::run_checks::fault_counts(
+            &crate::run_checks::last_health(log),
+        ));
+    }
     FileSummary {
         summary,
         truths: truths.get(),

@@ -71,15 +71,55 @@ pub fn last_health(log: &FlightLog) -> BTreeMap<u32, Health> {
 pub fn health_lines(health: &BTreeMap<u32, Health>) -> Vec<String> {
     health
         .values()
-        .filter(|h| h.rejected_inputs + h.late_inputs + h.missing_inputs > 0)
+        .filter(|h| {
+            h.rejected_inputs + h.late_inputs + h.missing_inputs + h.faults_injected + h.restarts
+                > 0
+        })
         .map(|h| {
             let name = ComponentId::from_code(h.component).map_or("unknown", ComponentId::name);
-            format!(
+            let mut line = format!(
                 "{name}: {} ticks handled, {} inputs missing, {} late, {} rejected",
                 h.ticks_handled, h.missing_inputs, h.late_inputs, h.rejected_inputs
-            )
+            );
+            for (n, what) in [
+                (h.clock_refusals, "for their time stamp"),
+                (h.implausible_inputs, "implausible"),
+            ] {
+                if n > 0 {
+                    line.push_str(&format!(" ({n} {what})"));
+                }
+            }
+            for (n, what) in [
+                (h.faults_injected, "faults injected"),
+                (h.restarts, "restarts"),
+            ] {
+                if n > 0 {
+                    line.push_str(&format!(", {n} {what}"));
+                }
+            }
+            line
         })
         .collect()
+}
+
+/// The run summary's fault counts from the components' last Health: what was
+/// injected (every component) and what the energy estimator and the estimator refused,
+/// as the in-process pipeline counts them.
+pub fn fault_counts(health: &BTreeMap<u32, Health>) -> updraft_pipeline::FaultCounts {
+    let mut c = updraft_pipeline::FaultCounts::default();
+    for h in health.values() {
+        c.injected += h.faults_injected;
+        c.clock_refusals += h.clock_refusals;
+        c.implausible += h.implausible_inputs;
+        c.estimator_restarts += h.restarts;
+        if [ComponentId::EnergyEstimator, ComponentId::ThermalEstimator]
+            .iter()
+            .any(|id| id.code() == h.component)
+        {
+            c.rejected += h.rejected_inputs;
+        }
+    }
+    c
 }
 
 /// Median wall time from the plant's start of a tick to each component's ack of it,

@@ -18,7 +18,7 @@ pub mod bench;
 
 use updraft_baselines::{centroid::LiftCentroid, ekf::SoaringEkf, peak::PeakLift};
 use updraft_interfaces::{
-    Component, EnergyRate, EstimatorKind, GuidanceMode, NavState, Particle, Scenario,
+    Component, EnergyRate, EstimatorKind, FaultKind, GuidanceMode, NavState, Particle, Scenario,
     ThermalEstimate, Tick, streams,
 };
 use updraft_models::{LiftTrigger, TriggerEvent};
@@ -64,6 +64,10 @@ fn build_seeded(scenario: &Scenario, seed: u64) -> Box<dyn ThermalEstimator> {
 /// A gap of more than `filter.reset_gap_s` between measurements also starts a fresh
 /// estimator (counted in [`Estimator::gap_resets`]): it holds its last estimate while
 /// nothing comes, and does not resume from a belief the air has left behind.
+///
+/// With `faults.kind = "restart"` the estimator is down inside each fault window (its
+/// inputs are lost) and starts afresh at the first measurement after it, as a crashed
+/// and restarted process would (counted in [`Estimator::fault_restarts`]).
 #[derive(Debug)]
 pub struct Estimator {
     kind: EstimatorKind,
@@ -74,6 +78,9 @@ pub struct Estimator {
     rejected_before: u64,
     restart: Option<Restart>,
     gap: GapReset,
+    /// `faults.kind = "restart"`: whether the estimator is down now.
+    down: bool,
+    fault_restarts: u64,
 }
 
 /// The restart after a gap in the measurements.
@@ -116,6 +123,12 @@ impl Estimator {
     /// Times the estimator was started afresh after a gap in the measurements.
     pub fn gap_resets(&self) -> u64 {
         self.gap.resets
+    }
+
+    /// Times the estimator was started afresh after an injected downtime
+    /// (`faults.kind = "restart"`).
+    pub fn fault_restarts(&self) -> u64 {
+        self.fault_restarts
     }
 
     /// Times the estimator was restarted by the lift trigger.
@@ -167,6 +180,8 @@ impl Component for Estimator {
             rejected_before: 0,
             restart,
             gap,
+            down: false,
+            fault_restarts: 0,
         })
     }
     /// Called only with both inputs does it reach the estimator; `tick` is not read
@@ -180,15 +195,30 @@ impl Component for Estimator {
             return None;
         };
         let t_ns = e.header.sim_time_ns;
+        let faults = &self.scenario.faults;
+        let mut restarted = false;
+        if faults.kind == FaultKind::Restart {
+            if faults.active_at(t_ns) {
+                self.down = true;
+                return None;
+            }
+            restarted = std::mem::take(&mut self.down);
+        }
         let g = &mut self.gap;
-        let gapped = g
-            .last_ns
-            .is_some_and(|last| t_ns > last.saturating_add(g.gap_ns));
+        let gapped = !restarted
+            && g.last_ns
+                .is_some_and(|last| t_ns > last.saturating_add(g.gap_ns));
         g.last_ns = Some(g.last_ns.map_or(t_ns, |l| l.max(t_ns)));
-        if gapped {
-            self.gap.resets += 1;
+        if gapped || restarted {
+            let stream = if restarted {
+                self.fault_restarts += 1;
+                u64::MAX / 2 - self.fault_restarts
+            } else {
+                self.gap.resets += 1;
+                u64::MAX - self.gap.resets
+            };
             self.gap.seq_offset = self.gap.published;
-            self.replace(u64::MAX - self.gap.resets);
+            self.replace(stream);
             if let Some(r) = &mut self.restart {
                 r.last = None;
             }
@@ -218,7 +248,7 @@ impl Component for Estimator {
         }
         let mut out = self.inner.handle(e, n);
         if let Some(o) = &mut out {
-            if self.gap.resets > 0 {
+            if self.gap.resets + self.fault_restarts > 0 {
                 o.header.seq += self.gap.seq_offset;
             }
             self.gap.published = o.header.seq + 1;

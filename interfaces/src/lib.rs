@@ -14,6 +14,7 @@
 pub mod component;
 pub mod embedded;
 pub mod estimator;
+pub mod faults;
 pub mod files;
 pub mod messages;
 pub mod physics;
@@ -25,6 +26,7 @@ pub mod topics;
 pub use component::{Component, RunEnd, Tick};
 pub use embedded::{EMBEDDED, Embedded, embedded};
 pub use estimator::ThermalEstimator;
+pub use faults::{FaultChannel, FaultComponent, FaultConfig, FaultKind};
 pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 pub use messages::*;
 pub use scenario::*;
@@ -40,6 +42,8 @@ pub mod streams {
     pub const GUIDANCE: u64 = 5;
     /// The climatology draw of a scenario's thermals (`updraft_models::draw`).
     pub const DRAW: u64 = 6;
+    /// Injected sensor faults (`[faults]`, applied by the sensor bridge).
+    pub const FAULTS: u64 = 7;
 
     /// The seed of `stream` for a run seeded with `seed` (SplitMix64 of both).
     pub fn derive_seed(seed: u64, stream: u64) -> u64 {

@@ -443,7 +443,7 @@ pub mod component_code {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("updraft.Health.v1")]
+#[type_name("updraft.Health.v2")]
 #[repr(C)]
 pub struct Health {
     pub header: Header,
@@ -459,6 +459,20 @@ pub struct Health {
     pub late_inputs: u64,
     /// Inputs that never arrived by their deadline.
     pub missing_inputs: u64,
+    /// Of the rejected inputs, those refused for their time stamp.
+    #[serde(default)]
+    pub clock_refusals: u64,
+    /// Of the rejected inputs, those refused as implausible (a jump, a position the
+    /// velocity does not explain).
+    #[serde(default)]
+    pub implausible_inputs: u64,
+    /// Faults this component injected (`[faults]`): sensor messages altered or
+    /// dropped, hangs, estimator restarts.
+    #[serde(default)]
+    pub faults_injected: u64,
+    /// Times the estimator started afresh (after a gap or an injected restart).
+    #[serde(default)]
+    pub restarts: u64,
 }
 
 impl_has_header!(

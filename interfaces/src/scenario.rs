@@ -80,6 +80,8 @@ pub struct Scenario {
     pub filter: FilterConfig,
     /// Soaring guidance.
     pub guidance: GuidanceConfig,
+    /// Fault injection (off by default).
+    pub faults: crate::faults::FaultConfig,
 }
 
 impl Default for Scenario {
@@ -95,6 +97,7 @@ impl Default for Scenario {
             sensors: SensorConfig::default(),
             filter: FilterConfig::default(),
             guidance: GuidanceConfig::default(),
+            faults: crate::faults::FaultConfig::default(),
         }
     }
 }
@@ -1496,6 +1499,7 @@ impl Scenario {
         c.ge(&q("avoid_radius_m"), o.avoid_radius_m, 0.0);
         c.ge(&q("revisit_after_s"), o.revisit_after_s, 0.0);
         c.gt(&q("estimator_timeout_s"), o.estimator_timeout_s, 0.0);
+        c.errors.extend(self.faults.errors());
 
         if c.errors.is_empty() {
             Ok(())

@@ -58,7 +58,9 @@ use updraft_sensor_bridge::SensorBridge;
 use updraft_sim_plant::{Plant, PlantError};
 use updraft_soaring_guidance::{Guidance, GuidanceInput};
 
-pub use summary::{RunSummary, SoaringSummary, soaring_summary, summarize};
+pub use summary::{
+    FaultCounts, FaultSummary, RunSummary, SoaringSummary, soaring_summary, summarize,
+};
 pub use updraft_interfaces::RunEnd;
 
 /// Every message produced in one tick.
@@ -98,6 +100,9 @@ pub struct RunRecord {
     pub commands: Vec<GuidanceCommand>,
     /// `None` only for an empty record.
     pub end: Option<RunEnd>,
+    /// What the cores counted of the injected fault (all 0 without one).
+    #[serde(default)]
+    pub fault_counts: FaultCounts,
 }
 
 impl RunRecord {
@@ -130,6 +135,9 @@ impl RunRecord {
             &self.estimates,
             &self.commands,
         );
+        if let Some(f) = &mut s.faults {
+            f.set_counts(self.fault_counts);
+        }
         s
     }
 
@@ -211,6 +219,17 @@ impl Pipeline {
     /// The estimator core (e.g. for its particle cloud).
     pub fn estimator(&self) -> &Estimator {
         &self.estimator
+    }
+
+    /// What the cores counted so far of the injected fault.
+    pub fn fault_counts(&self) -> FaultCounts {
+        FaultCounts {
+            injected: self.sensors.faults_injected() + self.estimator.fault_restarts(),
+            rejected: self.energy.rejected_inputs() + Component::rejected_inputs(&self.estimator),
+            clock_refusals: self.energy.clock_refusals(),
+            implausible: self.energy.implausible(),
+            estimator_restarts: self.estimator.fault_restarts() + self.estimator.gap_resets(),
+        }
     }
 
     /// The plant core (e.g. for its drag and propulsion work).
@@ -300,8 +319,10 @@ pub fn run(scenario: &Scenario) -> Result<RunRecord, PipelineError> {
         estimates: Vec::with_capacity(n / per_update + 2),
         commands: Vec::with_capacity(n),
         end: None,
+        fault_counts: FaultCounts::default(),
     };
     while p.step_with(|m| rec.push(m)).is_some() {}
     rec.end = p.end();
+    rec.fault_counts = p.fault_counts();
     Ok(rec)
 }

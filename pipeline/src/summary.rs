@@ -23,6 +23,9 @@
 //!   `filter.lock_trust` vs below it; over the window, how many estimates were trusted
 //!   and how many of those were farther off than the true thermal's r2 at the
 //!   aircraft's height (wrong locks: trusted, yet outside the thermal).
+//! - **Faults** (`[faults]` set only, see [`FaultSummary`]): what was injected and
+//!   refused, and from the fault's start on, the estimates trusted while more than
+//!   [`LOCK_RADIUS_M`] off and the time to lock again after the first window.
 //! - **Climb**: height and total-energy change from the first to the last truth, and
 //!   the propulsion energy `Σ P Δt` spent in between.
 
@@ -91,6 +94,59 @@ pub struct Climb {
     pub propulsion_energy_j: Option<f64>,
 }
 
+/// The injected fault and its effect (present only when `faults.kind` is not `none`).
+/// The counts come from the cores (in-process) or their last Health (`updraft run`);
+/// the figures from the estimates.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FaultSummary {
+    /// `faults.kind`.
+    pub kind: String,
+    /// Faults injected: sensor messages altered or dropped, hangs, estimator restarts.
+    pub injected: u64,
+    /// Inputs the energy estimator and the estimator refused.
+    pub rejected: u64,
+    /// Of those, refused for their time stamp (stale, ahead of the tick, going back).
+    pub clock_refusals: u64,
+    /// Of those, refused as implausible (a jump, position against velocity).
+    pub implausible: u64,
+    /// Times the estimator started afresh (after a gap or an injected restart).
+    pub estimator_restarts: u64,
+    /// Estimates from `faults.start_s` on with trust ≥ `filter.lock_trust` and an error
+    /// above [`LOCK_RADIUS_M`]: a wrong thermal held with high trust.
+    pub wrong_trusted: u64,
+    /// Of those, the ones farther off than the true thermal's r2 (outside it: the
+    /// summary's wrong locks).
+    pub wrong_locks: u64,
+    /// The largest error of those trusted estimates from `faults.start_s` on, m.
+    pub max_trusted_err_m: Option<f64>,
+    /// From the end of the first window to the first estimate under [`LOCK_RADIUS_M`]
+    /// with trust ≥ `filter.lock_trust`, s (`None`: never).
+    pub relock_s: Option<f64>,
+    /// Share of the estimates after the first window under [`LOCK_RADIUS_M`].
+    pub locked_fraction_after: Option<f64>,
+}
+
+/// The counts of [`FaultSummary`], as the cores (or their Health) report them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct FaultCounts {
+    pub injected: u64,
+    pub rejected: u64,
+    pub clock_refusals: u64,
+    pub implausible: u64,
+    pub estimator_restarts: u64,
+}
+
+impl FaultSummary {
+    /// Fills in the counts.
+    pub fn set_counts(&mut self, c: FaultCounts) {
+        self.injected = c.injected;
+        self.rejected = c.rejected;
+        self.clock_refusals = c.clock_refusals;
+        self.implausible = c.implausible;
+        self.estimator_restarts = c.estimator_restarts;
+    }
+}
+
 /// Message accounting. [`summarize`] counts the messages it was given; the callers
 /// that know every topic overwrite it: `RunRecord::summary` (in-process, nothing is
 /// lost), `updraft log summary` and `updraft run` (every message in the MCAP file, and
@@ -141,6 +197,9 @@ pub struct RunSummary {
     /// [`soaring_summary`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub soaring: Option<SoaringSummary>,
+    /// The injected fault's counts and effect (`[faults]` set only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub faults: Option<FaultSummary>,
 }
 
 /// An encounter climbed at least this much while centring counts as a thermal found
@@ -533,7 +592,37 @@ pub fn summarize_streams(
         },
         drawn: scenario.thermal_field.drawn.clone(),
         soaring: None,
+        faults: fault_figures(scenario, &scored),
     }
+}
+
+/// The estimate-based figures of [`FaultSummary`] (its counts left 0 for the caller).
+fn fault_figures(scenario: &Scenario, scored: &[Scored]) -> Option<FaultSummary> {
+    let f = &scenario.faults;
+    if !f.enabled() {
+        return None;
+    }
+    let lock = scenario.filter.lock_trust;
+    let trusted: Vec<&Scored> = scored
+        .iter()
+        .filter(|s| s.t_s >= f.start_s && s.trust >= lock)
+        .collect();
+    let end = f.first_end_s();
+    let after: Vec<&Scored> = scored.iter().filter(|s| s.t_s >= end).collect();
+    Some(FaultSummary {
+        kind: f.kind.name().to_string(),
+        wrong_trusted: trusted.iter().filter(|s| s.loc_m > LOCK_RADIUS_M).count() as u64,
+        wrong_locks: trusted.iter().filter(|s| s.loc_m > s.r2_true_m).count() as u64,
+        max_trusted_err_m: trusted.iter().map(|s| s.loc_m).reduce(f64::max),
+        relock_s: after
+            .iter()
+            .find(|s| s.trust >= lock && s.loc_m < LOCK_RADIUS_M)
+            .map(|s| s.t_s - end),
+        locked_fraction_after: (!after.is_empty()).then(|| {
+            after.iter().filter(|s| s.loc_m < LOCK_RADIUS_M).count() as f64 / after.len() as f64
+        }),
+        ..Default::default()
+    })
 }
 
 struct Opt(Option<f64>, usize, &'static str);
@@ -657,6 +746,23 @@ impl fmt::Display for RunSummary {
                     .collect();
                 write!(f, "\n  transitions          {}", list.join(", "))?;
             }
+        }
+        if let Some(x) = &self.faults {
+            write!(
+                f,
+                "\n  faults               {}: {} injected, {} inputs refused ({} for their time stamp, {} implausible), {} estimator restarts\n  after the fault      {} trusted estimates over {LOCK_RADIUS_M} m off, {} outside the thermal (largest trusted error {}), relocked {} after the first window, {} of the estimates since under {LOCK_RADIUS_M} m",
+                x.kind,
+                x.injected,
+                x.rejected,
+                x.clock_refusals,
+                x.implausible,
+                x.estimator_restarts,
+                x.wrong_trusted,
+                x.wrong_locks,
+                o(x.max_trusted_err_m, 1, " m"),
+                o(x.relock_s, 1, " s").to_string().replace("n/a", "never"),
+                o(x.locked_fraction_after.map(|v| 100.0 * v), 0, " %"),
+            )?;
         }
         if let Some(d) = &self.drawn {
             let list = |v: &[f64]| {

@@ -24,6 +24,14 @@ pub struct Counters {
     pub late_inputs: u64,
     /// Inputs that were not there by their deadline.
     pub missing_inputs: u64,
+    /// Of the rejected inputs, those refused for their time stamp.
+    pub clock_refusals: u64,
+    /// Of the rejected inputs, those refused as implausible.
+    pub implausible_inputs: u64,
+    /// Faults injected by this component (`[faults]`).
+    pub faults_injected: u64,
+    /// Times the estimator started afresh.
+    pub restarts: u64,
 }
 
 /// Decides when a Health message is due and builds it.
@@ -69,6 +77,10 @@ impl HealthReporter {
             rejected_inputs: c.rejected_inputs,
             late_inputs: c.late_inputs,
             missing_inputs: c.missing_inputs,
+            clock_refusals: c.clock_refusals,
+            implausible_inputs: c.implausible_inputs,
+            faults_injected: c.faults_injected,
+            restarts: c.restarts,
         };
         self.seq += 1;
         h

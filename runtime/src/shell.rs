@@ -133,6 +133,11 @@ pub trait Stage {
     fn handle(&mut self, t: &TickIn, published: &mut TopicCounts) -> Result<(), RuntimeError>;
     /// Inputs the core refused so far (bad values: counted, dropped).
     fn rejected_inputs(&self) -> u64;
+    /// The fault counts of its Health: clock refusals, implausible inputs, faults
+    /// injected, restarts (all 0 unless the core has them).
+    fn fault_counts(&self) -> FaultCounts {
+        FaultCounts::default()
+    }
     /// Messages an upstream ack announced that never arrived, so far (the recorder
     /// counts these instead of failing; the other stages fail on them).
     fn missing_inputs(&self) -> u64 {
@@ -146,6 +151,37 @@ pub trait Stage {
     /// Whether the core runs degraded now (its Health says so: state 2).
     fn degraded(&self) -> bool {
         false
+    }
+}
+
+/// A stage's fault counts for its Health (see [`Counters`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    pub clock_refusals: u64,
+    pub implausible_inputs: u64,
+    pub faults_injected: u64,
+    pub restarts: u64,
+}
+
+/// `faults.kind = "hang"` of this process: stops servicing once, for
+/// `faults.duration_s` of wall time, at the first tick at or after `faults.start_s`.
+#[derive(Debug, Clone, Copy)]
+struct Hang {
+    at_ns: u64,
+    duration: std::time::Duration,
+    done: bool,
+}
+
+impl Hang {
+    fn of(me: ComponentId, s: &Scenario) -> Option<Self> {
+        let f = &s.faults;
+        (f.kind == updraft_interfaces::FaultKind::Hang && f.component.name() == me.name()).then(
+            || Hang {
+                at_ns: (f.start_s * 1e9) as u64,
+                duration: std::time::Duration::from_secs_f64(f.duration_s),
+                done: false,
+            },
+        )
     }
 }
 
@@ -174,6 +210,7 @@ pub struct Shell {
     health: HealthReporter,
     wakers: Vec<Waker>,
     counters: Counters,
+    hang: Option<Hang>,
 }
 
 impl Shell {
@@ -231,6 +268,7 @@ impl Shell {
             health_out,
             wakers,
             counters: Counters::default(),
+            hang: Hang::of(me, &cfg.scenario),
         })
     }
 
@@ -295,10 +333,31 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
                         upstream: shell.upstream,
                         acks: &acks,
                     };
+                    if let Some(h) = &mut shell.hang
+                        && !h.done
+                        && t.sim_time_ns >= h.at_ns
+                    {
+                        // The injected hang: this process stops servicing (a blocking
+                        // sleep, as a stuck driver or a long GC pause would).
+                        eprintln!(
+                            "{}: fault injected: hanging for {:.1} s at tick {}",
+                            shell.me,
+                            h.duration.as_secs_f64(),
+                            t.tick
+                        );
+                        std::thread::sleep(h.duration);
+                        h.done = true;
+                    }
                     let mut published = TopicCounts::default();
                     stage.handle(&t, &mut published)?;
                     shell.counters.ticks_handled += 1;
                     shell.counters.rejected_inputs = stage.rejected_inputs();
+                    let fc = stage.fault_counts();
+                    let hangs = u64::from(shell.hang.is_some_and(|h| h.done));
+                    shell.counters.clock_refusals = fc.clock_refusals;
+                    shell.counters.implausible_inputs = fc.implausible_inputs;
+                    shell.counters.faults_injected = fc.faults_injected + hangs;
+                    shell.counters.restarts = fc.restarts;
                     shell.counters.missing_inputs =
                         shell.gate.skipped_ticks() + stage.missing_inputs();
                     if shell.health.due(next) {

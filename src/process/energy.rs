@@ -36,6 +36,14 @@ impl Stage for Energy {
     fn rejected_inputs(&self) -> u64 {
         self.core.rejected_inputs()
     }
+
+    fn fault_counts(&self) -> updraft_runtime::shell::FaultCounts {
+        updraft_runtime::shell::FaultCounts {
+            clock_refusals: self.core.clock_refusals(),
+            implausible_inputs: self.core.implausible(),
+            ..Default::default()
+        }
+    }
 }
 
 pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {

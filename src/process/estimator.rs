@@ -71,6 +71,14 @@ impl Stage for EstimatorStage {
     fn rejected_inputs(&self) -> u64 {
         self.core.rejected_inputs()
     }
+
+    fn fault_counts(&self) -> updraft_runtime::shell::FaultCounts {
+        updraft_runtime::shell::FaultCounts {
+            faults_injected: self.core.fault_restarts(),
+            restarts: self.core.fault_restarts() + self.core.gap_resets(),
+            ..Default::default()
+        }
+    }
 }
 
 /// The period of the cloud in sim ns, or an error if the rate would overrun its

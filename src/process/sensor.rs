@@ -5,7 +5,7 @@ use updraft_interfaces::{AirData, NavState, PlantTruth, Topic, TopicCounts, comp
 use updraft_runtime::{ComponentId, In, Out, RuntimeError};
 use updraft_sensor_bridge::SensorBridge;
 
-use updraft_runtime::shell::{Ending, ProcessConfig, Shell, Stage, TickIn, run_stage};
+use updraft_runtime::shell::{Ending, FaultCounts, ProcessConfig, Shell, Stage, TickIn, run_stage};
 
 struct Sensor {
     core: SensorBridge,
@@ -40,6 +40,13 @@ impl Stage for Sensor {
 
     fn rejected_inputs(&self) -> u64 {
         self.core.rejected_inputs()
+    }
+
+    fn fault_counts(&self) -> FaultCounts {
+        FaultCounts {
+            faults_injected: self.core.faults_injected(),
+            ..Default::default()
+        }
     }
 }
 

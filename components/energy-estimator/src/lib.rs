@@ -22,8 +22,16 @@
 //! values are non-finite or out of range ([`Limits`]), or older than
 //! [`Limits::max_age_ns`] at the tick it is handled, is rejected and counted
 //! (`rejected_inputs`) and produces nothing. A tick with one of the two missing
-//! (dropout) produces nothing either; it is not an error.
+//! (dropout) produces nothing either; it is not an error. A valid pair is then held
+//! against the pairs before it ([`plausibility`]): a time stamp ahead of the tick or not
+//! after the last pair's, a jump no airframe makes (a spike), or a position that
+//! disagrees with the integrated velocity (a stuck vario) is refused, counted in
+//! `rejected_inputs` and by its cause ([`EnergyEstimator::clock_refusals`],
+//! [`EnergyEstimator::implausible`]).
 
+pub mod plausibility;
+
+use plausibility::{Plausibility, Refusal};
 use updraft_interfaces::{AirData, EnergyRate, Header, NavState, Scenario};
 use updraft_models::{G_MPS2, energy::measured_air_energy_rate_w};
 
@@ -79,16 +87,23 @@ pub struct EnergyEstimator {
     air: Option<AirData>,
     seq: u64,
     rejected_inputs: u64,
+    plausibility: Plausibility,
+    clock_refusals: u64,
+    implausible: u64,
 }
 
 impl EnergyEstimator {
     /// Builds the core from the scenario (the aircraft's mass; no random numbers).
     pub fn new(scenario: &Scenario) -> Self {
-        Self::with_options(
+        let mut e = Self::with_options(
             scenario.aircraft.mass_kg,
             Limits::default(),
             AirspeedRate::default(),
-        )
+        );
+        let f = scenario.sensors.figures();
+        e.plausibility.judge_repeats =
+            [f.vertical_speed_sigma_mps > 0.0, f.airspeed_sigma_mps > 0.0];
+        e
     }
 
     /// Builds the core with explicit options.
@@ -101,7 +116,22 @@ impl EnergyEstimator {
             air: None,
             seq: 0,
             rejected_inputs: 0,
+            plausibility: Plausibility::default(),
+            clock_refusals: 0,
+            implausible: 0,
         }
+    }
+
+    /// Pairs refused for their time stamp so far: stale, ahead of the tick, or not
+    /// after the last pair's.
+    pub fn clock_refusals(&self) -> u64 {
+        self.clock_refusals
+    }
+
+    /// Pairs refused as implausible so far: a jump, or a position the integrated
+    /// velocity does not explain.
+    pub fn implausible(&self) -> u64 {
+        self.implausible
     }
 
     /// Inputs rejected so far.
@@ -175,7 +205,18 @@ impl EnergyEstimator {
         self.air = None;
         let source = n.header.sim_time_ns;
         let stale = sim_time_ns.saturating_sub(source) > self.limits.max_age_ns;
+        if stale {
+            self.clock_refusals += 1;
+        }
         if stale || !self.valid(&n, &a) {
+            self.rejected_inputs += 1;
+            return None;
+        }
+        if let Err(why) = self.plausibility.check(sim_time_ns, &n, &a) {
+            match why {
+                Refusal::Clock => self.clock_refusals += 1,
+                Refusal::Jump | Refusal::DeadReckoning | Refusal::Stuck => self.implausible += 1,
+            }
             self.rejected_inputs += 1;
             return None;
         }

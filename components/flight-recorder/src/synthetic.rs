@@ -282,6 +282,7 @@ pub fn synthetic_run(duration_s: f64, seed: u64) -> SyntheticRun {
                     rejected_inputs: 0,
                     late_inputs: 0,
                     missing_inputs: 0,
+                    ..Default::default()
                 });
             }
         }

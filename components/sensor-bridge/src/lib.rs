@@ -23,8 +23,14 @@
 //! - dropouts: each of the two messages is independently lost with
 //!   `dropout_probability`.
 //!
+//! Faults (`[faults]`, off by default): [`faults::FaultInjector`] alters or drops the
+//! published messages inside the fault windows; [`SensorBridge::faults_injected`]
+//! counts them.
+//!
 //! Determinism: the same number of random draws is made every tick, whatever is
 //! dropped, so the stream (and every later figure) depends only on the tick count.
+
+pub mod faults;
 
 use std::collections::VecDeque;
 
@@ -89,13 +95,22 @@ pub struct SensorBridge {
     dropped_nav: u64,
     dropped_air: u64,
     rejected_inputs: u64,
+    faults: faults::FaultInjector,
 }
 
 impl SensorBridge {
     /// Builds the core from the scenario; `seed` is
     /// `streams::derive_seed(scenario.seed, streams::SENSORS)`.
     pub fn new(scenario: &Scenario, seed: u64) -> Self {
-        Self::with_figures(scenario.sensors.figures(), seed)
+        let mut b = Self::with_figures(scenario.sensors.figures(), seed);
+        b.faults = faults::FaultInjector::new(
+            &scenario.faults,
+            updraft_interfaces::streams::derive_seed(
+                scenario.seed,
+                updraft_interfaces::streams::FAULTS,
+            ),
+        );
+        b
     }
 
     /// Builds the core from explicit figures.
@@ -109,6 +124,7 @@ impl SensorBridge {
             dropped_nav: 0,
             dropped_air: 0,
             rejected_inputs: 0,
+            faults: faults::FaultInjector::new(&Default::default(), 0),
         }
     }
 
@@ -122,6 +138,11 @@ impl SensorBridge {
         (self.dropped_nav, self.dropped_air)
     }
 
+    /// Messages the scenario's fault altered or dropped so far.
+    pub fn faults_injected(&self) -> u64 {
+        self.faults.injected()
+    }
+
     /// Truths rejected so far (non-finite values).
     pub fn rejected_inputs(&self) -> u64 {
         self.rejected_inputs
@@ -129,6 +150,13 @@ impl SensorBridge {
 
     /// Handles the truth of one tick; returns what is published at that tick.
     pub fn step(&mut self, truth: &PlantTruth) -> SensorOutput {
+        let mut out = self.sense(truth);
+        self.faults.apply(truth.header.sim_time_ns, &mut out);
+        out
+    }
+
+    /// The tick's messages before any injected fault.
+    fn sense(&mut self, truth: &PlantTruth) -> SensorOutput {
         let f = self.figures;
         // Draw every tick's random numbers up front so the stream never depends on
         // which messages are dropped or rejected.
@@ -354,5 +382,89 @@ mod tests {
         for k in 0..500 {
             assert_eq!(a.step(&truth(k)), b.step(&truth(k)));
         }
+    }
+
+    fn with_fault(kind: updraft_interfaces::FaultKind) -> Scenario {
+        let mut s = Scenario::default();
+        s.faults.kind = kind;
+        s.faults.start_s = 1.0;
+        s.faults.duration_s = 0.5;
+        s
+    }
+
+    /// Ticks 0..150 (3 s at 50 Hz) through a bridge built from `s`.
+    fn outputs(s: &Scenario) -> (Vec<SensorOutput>, u64) {
+        let mut b = SensorBridge::new(s, 4);
+        let out = (0..150).map(|k| b.step(&truth(k))).collect();
+        (out, b.faults_injected())
+    }
+
+    #[test]
+    fn channel_faults_hit_only_their_window_and_channel() {
+        use updraft_interfaces::FaultKind::*;
+        let (clean, n0) = outputs(&Scenario::default());
+        assert_eq!(n0, 0);
+        for kind in [Nan, Inf, Stuck, Spike] {
+            let (out, n) = outputs(&with_fault(kind));
+            // Ticks 50..75 are [1 s, 1.5 s): 25 vario readings.
+            assert_eq!(n, 25, "{kind}");
+            for (k, (o, c)) in out.iter().zip(&clean).enumerate() {
+                let (vz, cz) = (
+                    o.nav.unwrap().velocity_ned_mps[2],
+                    c.nav.unwrap().velocity_ned_mps[2],
+                );
+                assert_eq!(o.air, c.air, "{kind}: air data untouched");
+                if !(50..75).contains(&k) {
+                    assert_eq!(o, c, "{kind} at tick {k}");
+                    continue;
+                }
+                match kind {
+                    Nan => assert!(vz.is_nan()),
+                    Inf => assert_eq!(vz, f64::INFINITY),
+                    Stuck => assert_eq!(vz, clean[50].nav.unwrap().velocity_ned_mps[2]),
+                    _ => assert_eq!(vz, cz + 5.0),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dropout_bursts_and_clock_jumps() {
+        use updraft_interfaces::FaultKind::*;
+        let (clean, _) = outputs(&Scenario::default());
+        let (out, n) = outputs(&with_fault(Dropout));
+        assert_eq!(n, 50);
+        assert!(
+            out[50..75]
+                .iter()
+                .all(|o| o.nav.is_none() && o.air.is_none())
+        );
+        assert_eq!(out[75], clean[75]);
+        let (out, n) = outputs(&with_fault(ClockJump));
+        assert_eq!(n, 50);
+        let t = |o: &SensorOutput| o.nav.unwrap().header.sim_time_ns;
+        // One second back, clamped at 0.
+        assert_eq!(t(&out[60]), t(&clean[60]) - 1_000_000_000);
+        assert_eq!(t(&out[50]), 0);
+        assert_eq!(out[60].air.unwrap().header.sim_time_ns, t(&out[60]));
+        assert_eq!(out[75], clean[75]);
+    }
+
+    #[test]
+    fn a_partial_fault_is_seeded_and_leaves_the_noise_alone() {
+        let mut s = with_fault(updraft_interfaces::FaultKind::Spike);
+        s.faults.probability = 0.5;
+        s.faults.duration_s = 100.0;
+        s.sensors.preset = SensorPreset::Realistic;
+        let (a, na) = outputs(&s);
+        let (b, nb) = outputs(&s);
+        assert_eq!((a, na), (b.clone(), nb));
+        // About half of the 100 vario readings from tick 50 on (nav dropouts aside).
+        assert!((35..=65).contains(&nb), "{nb}");
+        // The sensor noise stream is the fault-free one.
+        s.faults.kind = updraft_interfaces::FaultKind::None;
+        let (clean, _) = outputs(&s);
+        assert_eq!(b[..50], clean[..50]);
+        assert_eq!(b[60].air, clean[60].air);
     }
 }
