@@ -338,7 +338,13 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
                         && t.sim_time_ns >= h.at_ns
                     {
                         // The injected hang: this process stops servicing (a blocking
-                        // sleep, as a stuck driver or a long GC pause would).
+                        // sleep, as a stuck driver or a long GC pause would), after
+                        // waking its downstream for what it has acknowledged.
+                        if handled > 0 {
+                            for w in &shell.wakers {
+                                w.notify(wake_id::DATA)?;
+                            }
+                        }
                         eprintln!(
                             "{}: fault injected: hanging for {:.1} s at tick {}",
                             shell.me,

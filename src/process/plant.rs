@@ -51,6 +51,59 @@ pub const PRECISE_WAIT: Duration = Duration::from_millis(8);
 
 /// Realtime: how long the plant waits after its last tick for the others to finish.
 pub const REALTIME_DRAIN_TIMEOUT: Duration = Duration::from_secs(5);
+/// Lockstep: one wait of the barrier for a tick. Each stretch between two wake-ups
+/// is charged to the components that blocked the tick at the first of them; the one
+/// it waited for is the most upstream of those charged the most (the others waited
+/// for it).
+#[derive(Debug, Clone)]
+struct Wait {
+    since: Instant,
+    tick: u64,
+    last_wake: Instant,
+    blockers: Vec<ComponentId>,
+    /// Indexed like `ComponentId::ALL`.
+    charged: [Duration; 6],
+}
+
+impl Wait {
+    fn new(tick: u64) -> Self {
+        let now = Instant::now();
+        Self {
+            since: now,
+            tick,
+            last_wake: now,
+            blockers: Vec::new(),
+            charged: [Duration::ZERO; 6],
+        }
+    }
+
+    /// Charges the time since the last wake-up to the blockers seen then.
+    fn account(&mut self) {
+        let now = Instant::now();
+        let d = now - self.last_wake;
+        for (c, charged) in ComponentId::ALL.iter().zip(&mut self.charged) {
+            if self.blockers.contains(c) {
+                *charged += d;
+            }
+        }
+        self.last_wake = now;
+    }
+
+    fn culprit(&self) -> Option<ComponentId> {
+        let most = self.charged.iter().max().copied()?;
+        (most > Duration::ZERO).then(|| {
+            ComponentId::ALL
+                .into_iter()
+                .zip(self.charged)
+                .find(|(_, d)| *d == most)
+                .map(|(c, _)| c)
+        })?
+    }
+}
+
+/// Lockstep: a tick held back longer than this is reported (the longest of the run,
+/// with the component it waited for), wall time.
+pub const STALL_REPORT: Duration = Duration::from_millis(500);
 
 /// What the clock drives: the simulated plant, or a logged flight.
 enum World {
@@ -97,6 +150,11 @@ struct PlantShell {
     end_wall: Option<Instant>,
     last_sim_ns: u64,
     recorder_poked_for: Option<u64>,
+    /// Lockstep: the barrier's current wait.
+    waiting: Option<Wait>,
+    /// Lockstep: the longest wait of the run so far: its length, the tick, the
+    /// component it waited for.
+    longest_wait: Option<(Duration, u64, ComponentId)>,
     /// Realtime: the tick deadlines' redundant wake-up.
     timer: Option<TickTimer>,
     /// Loopback: the simulated autopilot that sends each tick over MAVLink.
@@ -265,9 +323,19 @@ impl PlantShell {
         }
         if self.next > before {
             self.notify_downstream()?;
+            if let Some(mut w) = self.waiting.take() {
+                w.account();
+                let waited = w.since.elapsed();
+                if let Some(c) = w.culprit()
+                    && self.longest_wait.is_none_or(|l| waited > l.0)
+                {
+                    self.longest_wait = Some((waited, w.tick, c));
+                }
+            }
         }
         if let Some(reason) = self.end {
             if self.barrier.all_handled(self.next) {
+                self.report_longest_wait();
                 self.finish(reason)?;
                 return Ok(Flow::Done);
             }
@@ -279,8 +347,30 @@ impl PlantShell {
         } else {
             let blockers = self.barrier.blockers(self.next);
             self.poke_recorder_if_blocking(&blockers)?;
+            if !blockers.is_empty() {
+                let next = self.next;
+                let w = self.waiting.get_or_insert_with(|| Wait::new(next));
+                w.account();
+                w.blockers = blockers;
+            }
         }
         Ok(Flow::Wait)
+    }
+
+    /// Lockstep: says on stderr which component held the clock longest, when that
+    /// was longer than [`STALL_REPORT`] (a hung or stalled process), see [`Wait`].
+    fn report_longest_wait(&self) {
+        let Some((waited, k, first)) = &self.longest_wait else {
+            return;
+        };
+        if *waited < STALL_REPORT {
+            return;
+        }
+        eprintln!(
+            "{}: lockstep: tick {k} waited {:.2} s for {first}",
+            self.name,
+            waited.as_secs_f64()
+        );
     }
 
     fn step_realtime(&mut self) -> Result<Flow, RuntimeError> {
@@ -445,6 +535,8 @@ fn run_world(
         end_wall: None,
         last_sim_ns: 0,
         recorder_poked_for: None,
+        waiting: None,
+        longest_wait: None,
         timer: None,
         autopilot: match &cfg.mavlink.address {
             Some(a) => Some(AutopilotLink::open(a, s)?),

@@ -152,6 +152,16 @@ impl SensorBridge {
     pub fn step(&mut self, truth: &PlantTruth) -> SensorOutput {
         let mut out = self.sense(truth);
         self.faults.apply(truth.header.sim_time_ns, &mut out);
+        // Each topic's sequence counts what is published (a fault's dropout is not a
+        // lost message).
+        if let Some(n) = &mut out.nav {
+            n.header.seq = self.nav_seq;
+            self.nav_seq += 1;
+        }
+        if let Some(a) = &mut out.air {
+            a.header.seq = self.air_seq;
+            self.air_seq += 1;
+        }
         out
     }
 
@@ -201,9 +211,8 @@ impl SensorBridge {
             let header = Header {
                 sim_time_ns: src.sim_time_ns,
                 tick: publish_tick,
-                seq: self.nav_seq,
+                seq: 0, // numbered in `step`, after the faults
             };
-            self.nav_seq += 1;
             out.nav = Some(NavState {
                 header,
                 position_ned_m: [
@@ -230,9 +239,8 @@ impl SensorBridge {
             let header = Header {
                 sim_time_ns: src.sim_time_ns,
                 tick: publish_tick,
-                seq: self.air_seq,
+                seq: 0, // numbered in `step`, after the faults
             };
-            self.air_seq += 1;
             out.air = Some(AirData {
                 header,
                 airspeed_mps: src.airspeed_mps + f.airspeed_sigma_mps * n[9],
