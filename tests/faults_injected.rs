@@ -109,7 +109,9 @@ fn spikes_are_refused_as_implausible() {
         "spike",
         "kind = \"spike\"\nduration_s = 20\nprobability = 0.3\n",
     );
-    assert_contained(&run, &sim, 10.0);
+    // Refusing the window's spikes (and by dead reckoning most of it) costs the filter
+    // its lock: it relocks within 30–50 s (the fault campaign's median: 39 s).
+    assert_contained(&run, &sim, 50.0);
     let inj = u(&run, "injected");
     assert!((250..=350).contains(&inj), "{inj}");
     assert!(u(&run, "implausible") >= inj);

@@ -225,6 +225,37 @@ pub struct RunRow {
     /// Drawn truth model.
     #[serde(rename = "thermal.truth_model", default)]
     pub drawn_truth_model: Option<UpdraftModel>,
+    // The injected fault's figures (`[faults]`; the `fault.*` columns,
+    // [`FAULT_COLUMNS`], absent from runs.csv when no run has them).
+    /// Faults injected (sensor messages altered or dropped, hangs, restarts).
+    #[serde(rename = "fault.injected", default)]
+    pub fault_injected: Option<u64>,
+    /// Inputs the energy estimator and the estimator refused.
+    #[serde(rename = "fault.rejected", default)]
+    pub fault_rejected: Option<u64>,
+    /// Estimates from the fault's start on trusted while more than 30 m off.
+    #[serde(rename = "fault.wrong_trusted", default)]
+    pub fault_wrong_trusted: Option<u64>,
+    /// Of those, the ones outside the true r2.
+    #[serde(rename = "fault.wrong_locks", default)]
+    pub fault_wrong_locks: Option<u64>,
+    /// The largest error of a trusted estimate from the fault's start on, m.
+    #[serde(
+        rename = "fault.max_trusted_err_m",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub fault_max_trusted_err_m: Option<f64>,
+    /// From the end of the first window to a trusted estimate under 30 m, s.
+    #[serde(rename = "fault.relock_s", default, serialize_with = "text::opt_f64")]
+    pub fault_relock_s: Option<f64>,
+    /// Share of the estimates after the first window under 30 m.
+    #[serde(
+        rename = "fault.locked_fraction_after",
+        default,
+        serialize_with = "text::opt_f64"
+    )]
+    pub fault_locked_fraction_after: Option<f64>,
 }
 
 impl RunRow {
@@ -250,6 +281,44 @@ impl RunRow {
         self
     }
 }
+
+impl RunRow {
+    /// The row with the fault columns of the run's summary (left empty without a
+    /// fault); `counts` are the flight's (the pipeline's cores).
+    pub fn with_faults(
+        mut self,
+        s: &updraft_pipeline::RunSummary,
+        counts: updraft_pipeline::FaultCounts,
+    ) -> Self {
+        let Some(f) = &s.faults else {
+            return self;
+        };
+        self.fault_injected = Some(counts.injected);
+        self.fault_rejected = Some(counts.rejected);
+        self.fault_wrong_trusted = Some(f.wrong_trusted);
+        self.fault_wrong_locks = Some(f.wrong_locks);
+        self.fault_max_trusted_err_m = f.max_trusted_err_m;
+        self.fault_relock_s = f.relock_s;
+        self.fault_locked_fraction_after = f.locked_fraction_after;
+        self
+    }
+
+    /// Whether the row has the fault columns.
+    pub fn has_faults(&self) -> bool {
+        self.fault_injected.is_some()
+    }
+}
+
+/// The fault columns' names (`fault.*`), in order.
+pub const FAULT_COLUMNS: [&str; 7] = [
+    "fault.injected",
+    "fault.rejected",
+    "fault.wrong_trusted",
+    "fault.wrong_locks",
+    "fault.max_trusted_err_m",
+    "fault.relock_s",
+    "fault.locked_fraction_after",
+];
 
 /// The soaring columns' names (`soar.*`), in order.
 pub const SOAR_COLUMNS: [&str; 13] = [
@@ -467,7 +536,8 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
     let full = String::from_utf8(w.into_inner().expect("writing to memory")).expect("UTF-8 fields");
     let drawn = rows.iter().any(RunRow::has_drawn);
     let soar = rows.iter().any(RunRow::has_soar);
-    if drawn && soar {
+    let faults = rows.iter().any(RunRow::has_faults);
+    if drawn && soar && faults {
         return full;
     }
     // Without a draw (without the soaring loop) the file keeps the columns of a
@@ -478,6 +548,7 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
         .map(|h| {
             (drawn || !DRAWN_COLUMNS.contains(&h.as_str()))
                 && (soar || !SOAR_COLUMNS.contains(&h.as_str()))
+                && (faults || !FAULT_COLUMNS.contains(&h.as_str()))
         })
         .collect();
     let mut r = csv::ReaderBuilder::new()
@@ -503,7 +574,11 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
 pub fn runs_csv_header() -> Vec<String> {
     runs_csv_full_header()
         .into_iter()
-        .filter(|h| !DRAWN_COLUMNS.contains(&h.as_str()) && !SOAR_COLUMNS.contains(&h.as_str()))
+        .filter(|h| {
+            !DRAWN_COLUMNS.contains(&h.as_str())
+                && !SOAR_COLUMNS.contains(&h.as_str())
+                && !FAULT_COLUMNS.contains(&h.as_str())
+        })
         .collect()
 }
 

@@ -298,7 +298,8 @@ fn fly(
         );
         rows.push(
             row_from_summary(&s, spec, run, sc.seed, vary_value, &end_reason, estimates)
-                .with_drawn(s.drawn.as_ref()),
+                .with_drawn(s.drawn.as_ref())
+                .with_faults(&s, record.fault_counts),
         );
     }
     Ok(rows)
@@ -337,7 +338,8 @@ fn fly_closed_loops(
                 &record.estimates,
             )
             .with_drawn(s.drawn.as_ref())
-            .with_soar(&s),
+            .with_soar(&s)
+            .with_faults(&s, record.fault_counts),
         );
     }
     Ok(rows)

@@ -50,11 +50,11 @@ pub struct Plausibility {
     /// Largest vertical disagreement over the window, m. Default 4 (5.7σ of a 0.5 m
     /// altitude): a vario off by more than 1 m/s for the window is refused.
     pub vertical_tolerance_m: f64,
-    /// Largest vertical-speed change, m/s plus m/s² times the time between pairs.
-    /// Default 1.5 m/s + 30 m/s² (3 g).
+    /// Largest vertical-speed step from the median of the last [`MEDIAN_OF`] readings
+    /// and from the last accepted one, m/s plus m/s² times the time since that
+    /// reading. Default 1.5 m/s + 30 m/s² (3 g).
     pub vertical_speed_jump: (f64, f64),
-    /// Largest airspeed change, m/s plus m/s² times the time between pairs.
-    /// Default 3 m/s + 20 m/s².
+    /// Largest airspeed step, as the vertical speed's. Default 3 m/s + 20 m/s².
     pub airspeed_jump: (f64, f64),
     /// Identical consecutive samples after which a judged channel is stuck.
     /// Default 25 (0.5 s at 50 Hz).
@@ -67,6 +67,20 @@ pub struct Plausibility {
     samples: VecDeque<Sample>,
     /// The last accepted pair: time, vertical speed, airspeed.
     last: Option<(u64, f64, f64)>,
+    /// The last readings of the vertical speed and the airspeed (accepted or not: a
+    /// spike is judged against its neighbours, and a real step is followed), newest
+    /// last, and the time of the newest.
+    recent: [VecDeque<f64>; 2],
+    recent_ns: Option<u64>,
+}
+
+/// Readings whose median a new one is compared with (a spike among them is outvoted).
+pub const MEDIAN_OF: usize = 5;
+
+fn median(v: &VecDeque<f64>) -> Option<f64> {
+    let mut s: Vec<f64> = v.iter().copied().collect();
+    s.sort_by(f64::total_cmp);
+    s.get(s.len() / 2).copied()
 }
 
 /// Samples kept at most (the window at 128 Hz).
@@ -85,6 +99,11 @@ impl Default for Plausibility {
             repeats: [(f64::NAN, 0); 2],
             samples: VecDeque::with_capacity(MAX_SAMPLES),
             last: None,
+            recent: [
+                VecDeque::with_capacity(MEDIAN_OF),
+                VecDeque::with_capacity(MEDIAN_OF),
+            ],
+            recent_ns: None,
         }
     }
 }
@@ -114,15 +133,31 @@ impl Plausibility {
         if stuck {
             return Err(Refusal::Stuck);
         }
-        if let Some((lt, vz, va)) = self.last {
-            let dt = (t - lt) as f64 * 1e-9;
-            let (b, r) = self.vertical_speed_jump;
-            let (ab, ar) = self.airspeed_jump;
-            if (n.velocity_ned_mps[2] - vz).abs() > b + r * dt
-                || (a.airspeed_mps - va).abs() > ab + ar * dt
-            {
-                return Err(Refusal::Jump);
+        let dt = self
+            .recent_ns
+            .map_or(0.0, |p| t.saturating_sub(p) as f64 * 1e-9);
+        self.recent_ns = Some(t);
+        let mut jump = false;
+        let accepted = self
+            .last
+            .map(|(lt, vz, va)| ((t - lt) as f64 * 1e-9, [vz, va]));
+        for (i, (v, (b, r))) in [
+            (n.velocity_ned_mps[2], self.vertical_speed_jump),
+            (a.airspeed_mps, self.airspeed_jump),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let q = &mut self.recent[i];
+            jump |= median(q).is_some_and(|m| (v - m).abs() > b + r * dt);
+            jump |= accepted.is_some_and(|(since, last)| (v - last[i]).abs() > b + r * since);
+            if q.len() == MEDIAN_OF {
+                q.pop_front();
             }
+            q.push_back(v);
+        }
+        if jump {
+            return Err(Refusal::Jump);
         }
         reckoning?;
         self.last = Some((t, n.velocity_ned_mps[2], a.airspeed_mps));
@@ -213,16 +248,13 @@ mod tests {
                 refused.push(k);
             }
         }
-        // The jump is refused at once; 2.8 m/s off crosses the 4 m tolerance after
-        // ≈ 1.4 s (72 ticks), and the stuck vario stays refused from then on.
-        assert_eq!(refused[..2], [500, 501]);
-        let from = refused
-            .iter()
-            .position(|k| *k > 501)
-            .map(|i| refused[i])
-            .unwrap();
+        // The step is refused until the median of the last 5 readings follows it (3
+        // readings); 2.8 m/s off crosses the 4 m tolerance after ≈ 1.4 s (72 ticks),
+        // and the stuck vario stays refused from then on.
+        assert_eq!(refused[..3], [500, 501, 502]);
+        let from = refused[3];
         assert!((560..=580).contains(&from), "refused from tick {from}");
-        assert_eq!(refused.len() as u64, 2 + 1000 - from);
+        assert_eq!(refused.len() as u64, 3 + 1000 - from);
     }
 
     #[test]
