@@ -71,10 +71,7 @@ pub fn last_health(log: &FlightLog) -> BTreeMap<u32, Health> {
 pub fn health_lines(health: &BTreeMap<u32, Health>) -> Vec<String> {
     health
         .values()
-        .filter(|h| {
-            h.rejected_inputs + h.late_inputs + h.missing_inputs + h.faults_injected + h.restarts
-                > 0
-        })
+        .filter(|h| h.rejected_inputs + h.late_inputs + h.missing_inputs + h.faults_injected > 0)
         .map(|h| {
             let name = ComponentId::from_code(h.component).map_or("unknown", ComponentId::name);
             let mut line = format!(

@@ -74,6 +74,11 @@ pub struct Plausibility {
     recent_ns: Option<u64>,
 }
 
+/// Readings farther apart than this are not judged against each other (no jump or
+/// dead-reckoning check; the window restarts): a 1 Hz log's neighbours are too far
+/// apart for either, ns (0.25 s).
+pub const MAX_JUDGED_GAP_NS: u64 = 250_000_000;
+
 /// Readings whose median a new one is compared with (a spike among them is outvoted).
 pub const MEDIAN_OF: usize = 5;
 
@@ -115,6 +120,14 @@ impl Plausibility {
         let t = n.header.sim_time_ns;
         if t > tick_ns || self.last.is_some_and(|(lt, _, _)| t <= lt) {
             return Err(Refusal::Clock);
+        }
+        if self
+            .recent_ns
+            .is_some_and(|p| t.saturating_sub(p) > MAX_JUDGED_GAP_NS)
+        {
+            self.samples.clear();
+            self.recent.iter_mut().for_each(VecDeque::clear);
+            self.last = None;
         }
         let reckoning = self.dead_reckoning(t, n);
         let mut stuck = false;
