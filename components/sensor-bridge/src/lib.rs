@@ -447,7 +447,13 @@ mod tests {
                 .iter()
                 .all(|o| o.nav.is_none() && o.air.is_none())
         );
-        assert_eq!(out[75], clean[75]);
+        // The same data after the burst; the sequences count what was published (25
+        // fewer of each), so the recorder sees no loss.
+        let (mut nav, mut air) = (out[75].nav.unwrap(), out[75].air.unwrap());
+        assert_eq!((nav.header.seq, air.header.seq), (50, 50));
+        nav.header.seq = 75;
+        air.header.seq = 75;
+        assert_eq!((Some(nav), Some(air)), (clean[75].nav, clean[75].air));
         let (out, n) = outputs(&with_fault(ClockJump));
         assert_eq!(n, 50);
         let t = |o: &SensorOutput| o.nav.unwrap().header.sim_time_ns;
