@@ -18,6 +18,8 @@ use std::process::ExitCode;
 mod bench_cmd;
 mod campaign_cmd;
 mod component_cmd;
+#[cfg(test)]
+mod fuzz;
 mod log_cmd;
 mod mavlink_args;
 mod model_cmd;

@@ -8,6 +8,7 @@
 use std::collections::BTreeMap;
 
 use updraft_flight_recorder::FlightLog;
+use updraft_interfaces::stats::Percentiles;
 use updraft_interfaces::{Health, Scenario, topics};
 
 use updraft_runtime::ComponentId;
@@ -85,14 +86,11 @@ pub fn health_lines(health: &BTreeMap<u32, Health>) -> Vec<String> {
 /// Median wall time from the plant's start of a tick to each component's ack of it,
 /// ms (realtime; `lag_ns` indexed like `ComponentId::ALL`; components with no
 /// sample left out).
-pub fn median_lags(lag_ns: &[Vec<f64>; 6]) -> Vec<(ComponentId, f64)> {
+pub fn median_lags(lag_ns: &[Percentiles; 6]) -> Vec<(ComponentId, f64)> {
     ComponentId::ALL
         .iter()
         .zip(lag_ns)
-        .filter_map(|(c, v)| {
-            let v = updraft_interfaces::stats::sorted_finite(v.iter().copied());
-            updraft_interfaces::stats::percentile_sorted(&v, 50.0).map(|p| (*c, p * 1e-6))
-        })
+        .filter_map(|(c, v)| v.percentile(50.0).map(|p| (*c, p * 1e-6)))
         .collect()
 }
 

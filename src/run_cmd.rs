@@ -22,7 +22,7 @@ use crate::scenario_args::ScenarioArgs;
 use crate::{CliResult, out};
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::scoring::localization_error_m;
-use updraft_interfaces::stats::{percentile_sorted, sorted_finite};
+use updraft_interfaces::stats::Percentiles;
 use updraft_interfaces::{PlantTruth, Scenario, ThermalEstimate, Topic, ack_flags};
 use updraft_pipeline::{RunEnd, RunSummary};
 use updraft_runtime::bus::ack_streams;
@@ -168,23 +168,51 @@ impl Drop for Children {
     }
 }
 
-/// Figures the launcher collects from the acks.
-#[derive(Default)]
+/// Ticks of plant wall times the launcher keeps to match the components' acks against
+/// (an ack more than this many ticks behind the plant's has no lag: at 50 Hz, 82 s).
+const PLANT_WALL_TICKS: usize = 4096;
+
+/// Values of each of the launcher's timing figures kept exactly (at 50 Hz, 82 s of
+/// ticks; then a histogram, within 0.8 %).
+const EXACT_TIMINGS: usize = 4096;
+
+/// Figures the launcher collects from the acks (bounded memory: the percentiles are
+/// [`Percentiles`]).
 struct Figures {
     last_tick: Option<u64>,
     last_sim_s: f64,
     end_reason: Option<u32>,
-    lateness_ns: Vec<f64>,
+    lateness_ns: Percentiles,
     on_time: u64,
     ticks_seen: u64,
-    /// Plant ack wall time per tick (realtime), for the latency.
-    plant_wall_ns: Vec<u64>,
-    latency_ns: Vec<f64>,
+    /// Plant ack wall time of the latest [`PLANT_WALL_TICKS`] ticks (realtime), for the
+    /// latency: `(tick, wall ns)` at `tick % PLANT_WALL_TICKS`.
+    plant_wall_ns: Vec<(u64, u64)>,
+    latency_ns: Percentiles,
     /// Per component (indexed like `ComponentId::ALL`, realtime): wall time from the
     /// plant's start of a tick to the component's ack of it, ns.
-    lag_ns: [Vec<f64>; 6],
+    lag_ns: [Percentiles; 6],
     truth: Option<PlantTruth>,
     estimate: Option<ThermalEstimate>,
+}
+
+impl Default for Figures {
+    fn default() -> Self {
+        let timings = || Percentiles::with_exact_cap(EXACT_TIMINGS);
+        Self {
+            last_tick: None,
+            last_sim_s: 0.0,
+            end_reason: None,
+            lateness_ns: timings(),
+            on_time: 0,
+            ticks_seen: 0,
+            plant_wall_ns: Vec::new(),
+            latency_ns: timings(),
+            lag_ns: std::array::from_fn(|_| timings()),
+            truth: None,
+            estimate: None,
+        }
+    }
 }
 
 impl Figures {
@@ -217,16 +245,19 @@ impl Observer {
                         f.ticks_seen += 1;
                         f.on_time += u64::from(ack.on_time);
                         f.lateness_ns.push(ack.start_lateness_ns as f64);
-                        let k = ack.header.tick as usize;
-                        if f.plant_wall_ns.len() <= k {
-                            f.plant_wall_ns.resize(k + 1, 0);
+                        let k = ack.header.tick;
+                        if f.plant_wall_ns.is_empty() {
+                            f.plant_wall_ns = vec![(u64::MAX, 0); PLANT_WALL_TICKS];
                         }
-                        f.plant_wall_ns[k] = ack.wall_time_ns;
+                        f.plant_wall_ns[(k % PLANT_WALL_TICKS as u64) as usize] =
+                            (k, ack.wall_time_ns);
                     }
                 }
                 c if realtime && ack.flags & ack_flags::FINAL == 0 => {
-                    let k = ack.header.tick as usize;
-                    if let Some(&p) = f.plant_wall_ns.get(k)
+                    let k = ack.header.tick;
+                    if let Some(&(tick, p)) =
+                        f.plant_wall_ns.get((k % PLANT_WALL_TICKS as u64) as usize)
+                        && tick == k
                         && p > 0
                     {
                         let lag = ack.wall_time_ns.saturating_sub(p) as f64;
@@ -621,12 +652,12 @@ fn supervise(
             v.map(|x| format!("{:.3} ms", x * 1e-6))
                 .unwrap_or("-".into())
         };
-        let lateness = sorted_finite(figures.lateness_ns.iter().copied());
+        let lateness = figures.lateness_ns.percentiles(&[50.0, 99.0, 100.0]);
         eprintln!(
             "  tick jitter          p50 {}  p99 {}  max {}",
-            ms(percentile_sorted(&lateness, 50.0)),
-            ms(percentile_sorted(&lateness, 99.0)),
-            ms(percentile_sorted(&lateness, 100.0)),
+            ms(lateness[0]),
+            ms(lateness[1]),
+            ms(lateness[2]),
         );
         eprintln!(
             "  ticks on time        {:.3} % ({} of {})",
@@ -642,12 +673,12 @@ fn supervise(
                 ticks_run.abs_diff(figures.ticks_seen)
             );
         }
-        let latency = sorted_finite(figures.latency_ns.iter().copied());
+        let latency = figures.latency_ns.percentiles(&[50.0, 99.0]);
         eprintln!(
             "  truth-to-estimate    p50 {}  p99 {}  ({} estimates)",
-            ms(percentile_sorted(&latency, 50.0)),
-            ms(percentile_sorted(&latency, 99.0)),
-            figures.latency_ns.len()
+            ms(latency[0]),
+            ms(latency[1]),
+            figures.latency_ns.count()
         );
     }
     for h in &health {

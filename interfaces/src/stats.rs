@@ -77,6 +77,172 @@ pub fn mean_std_rms(values: &[f64]) -> (Option<f64>, Option<f64>, Option<f64>, u
     )
 }
 
+/// Values collected for nearest-rank percentiles in bounded memory: exact (every value
+/// kept) up to a cap of finite values ([`Percentiles::EXACT_CAP`] by default), then a
+/// fixed log-linear histogram (≈ 106 KiB) whose percentiles are within
+/// [`Percentiles::RELATIVE_ERROR`] of the exact ones (the minimum and the maximum stay
+/// exact). So a figure of a long flight costs a fixed amount, not 8 B per value.
+#[derive(Debug, Clone)]
+pub struct Percentiles {
+    cap: usize,
+    exact: Vec<f64>,
+    /// `Some` once more than `EXACT_CAP` finite values came: counts per bin.
+    hist: Option<Vec<u64>>,
+    /// Finite values pushed.
+    count: u64,
+    min: f64,
+    max: f64,
+}
+
+/// Sub-bins per octave of the histogram: 2^6.
+const SUB_BITS: u32 = 6;
+/// Octaves covered: magnitudes 2^-40 (≈ 9e-13) up to 2^64 (≈ 1.8e19); smaller ones
+/// count as 0, larger ones in the top bin (the max is exact).
+const MIN_EXP: i32 = -40;
+const OCTAVES: i32 = 104;
+/// Bins per sign.
+const BINS: usize = (OCTAVES as usize) << SUB_BITS;
+
+impl Percentiles {
+    /// Finite values kept exactly before the histogram takes over, by default (2^16:
+    /// 512 KiB).
+    pub const EXACT_CAP: usize = 1 << 16;
+    /// Bound on the relative error of a percentile from the histogram: half a bin,
+    /// 2^-(SUB_BITS+1) ≈ 0.8 % (for magnitudes between 2^-40 and 2^64).
+    pub const RELATIVE_ERROR: f64 = 1.0 / (1u64 << (SUB_BITS + 1)) as f64;
+
+    /// An empty collection, exact up to [`Self::EXACT_CAP`] values.
+    pub fn new() -> Self {
+        Self::with_exact_cap(Self::EXACT_CAP)
+    }
+
+    /// An empty collection, exact up to `cap` values.
+    pub fn with_exact_cap(cap: usize) -> Self {
+        Self {
+            cap,
+            exact: Vec::new(),
+            hist: None,
+            count: 0,
+            min: 0.0,
+            max: 0.0,
+        }
+    }
+
+    /// Adds a value; a non-finite one is dropped (as [`sorted_finite`] does).
+    pub fn push(&mut self, x: f64) {
+        if !x.is_finite() {
+            return;
+        }
+        if self.count == 0 || x < self.min {
+            self.min = x;
+        }
+        if self.count == 0 || x > self.max {
+            self.max = x;
+        }
+        self.count += 1;
+        match &mut self.hist {
+            Some(h) => h[bin_of(x)] += 1,
+            None if self.exact.len() < self.cap => self.exact.push(x),
+            None => {
+                let mut h = vec![0u64; 2 * BINS + 1];
+                for v in self.exact.drain(..) {
+                    h[bin_of(v)] += 1;
+                }
+                h[bin_of(x)] += 1;
+                self.exact = Vec::new();
+                self.hist = Some(h);
+            }
+        }
+    }
+
+    /// The number of finite values pushed.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Whether the percentiles are exact (no more values came than the cap).
+    pub fn is_exact(&self) -> bool {
+        self.hist.is_none()
+    }
+
+    /// The nearest-rank percentiles `ps` (each 0..=100, clamped); `None`s if empty.
+    /// Exact while [`Self::is_exact`], else each the midpoint of the bin holding the
+    /// rank, clamped to the exact min and max (p = 0 and 100 are the min and the max).
+    pub fn percentiles(&self, ps: &[f64]) -> Vec<Option<f64>> {
+        let Some(h) = &self.hist else {
+            let sorted = sorted_finite(self.exact.iter().copied());
+            return ps.iter().map(|p| percentile_sorted(&sorted, *p)).collect();
+        };
+        ps.iter()
+            .map(|p| {
+                let n = self.count;
+                let rank = (((p.clamp(0.0, 100.0) / 100.0) * n as f64).ceil() as u64).clamp(1, n);
+                if rank == n {
+                    return Some(self.max);
+                }
+                if rank == 1 {
+                    return Some(self.min);
+                }
+                let mut seen = 0u64;
+                let bin = h
+                    .iter()
+                    .position(|c| {
+                        seen += c;
+                        seen >= rank
+                    })
+                    .unwrap_or(h.len() - 1);
+                Some(bin_mid(bin).clamp(self.min, self.max))
+            })
+            .collect()
+    }
+
+    /// One nearest-rank percentile (see [`Self::percentiles`]).
+    pub fn percentile(&self, p: f64) -> Option<f64> {
+        self.percentiles(&[p])[0]
+    }
+}
+
+/// The histogram bin of a finite `x`: negative magnitudes mirrored below the zero bin
+/// at `BINS`, positive ones above it, both ascending in value.
+fn bin_of(x: f64) -> usize {
+    let a = x.abs();
+    let bits = a.to_bits();
+    let exp = ((bits >> 52) & 0x7ff) as i32 - 1023;
+    if a == 0.0 || exp < MIN_EXP {
+        return BINS;
+    }
+    let sub = ((bits >> (52 - SUB_BITS)) & ((1 << SUB_BITS) - 1)) as usize;
+    let k = ((((exp - MIN_EXP).min(OCTAVES - 1)) as usize) << SUB_BITS) + sub;
+    let k = if exp - MIN_EXP >= OCTAVES {
+        BINS - 1
+    } else {
+        k
+    };
+    if x > 0.0 { BINS + 1 + k } else { BINS - 1 - k }
+}
+
+/// The midpoint of a bin of [`bin_of`].
+fn bin_mid(bin: usize) -> f64 {
+    if bin == BINS {
+        return 0.0;
+    }
+    let (k, sign) = if bin > BINS {
+        (bin - BINS - 1, 1.0)
+    } else {
+        (BINS - 1 - bin, -1.0)
+    };
+    let exp = (k >> SUB_BITS) as i32 + MIN_EXP;
+    let sub = (k & ((1 << SUB_BITS) - 1)) as f64;
+    let step = 1.0 / (1u64 << SUB_BITS) as f64;
+    sign * 2f64.powi(exp) * (1.0 + (sub + 0.5) * step)
+}
+
+impl Default for Percentiles {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// `Some(v)` if `v` is finite.
 pub fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
@@ -119,5 +285,53 @@ mod tests {
         let (m, s, n) = mean_std(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0, f64::NAN]);
         assert_eq!((m, s, n), (Some(5.0), Some(2.0), 8));
         assert_eq!(mean_std(&[]), (None, None, 0));
+    }
+
+    #[test]
+    fn bounded_percentiles_are_exact_below_the_cap() {
+        let mut p = Percentiles::new();
+        let v: Vec<f64> = (0..10_000)
+            .map(|i| ((i * 7919) % 10_007) as f64 * 0.37 - 900.0)
+            .collect();
+        for x in &v {
+            p.push(*x);
+        }
+        p.push(f64::NAN);
+        assert!(p.is_exact());
+        assert_eq!(p.count(), 10_000);
+        for q in [0.0, 1.0, 50.0, 95.0, 99.0, 100.0] {
+            assert_eq!(p.percentile(q), percentile(&v, q), "p{q}");
+        }
+        assert_eq!(Percentiles::new().percentile(50.0), None);
+    }
+
+    #[test]
+    fn bounded_percentiles_past_the_cap_are_within_the_stated_error() {
+        let n = 3 * 4096 + 17;
+        let mut p = Percentiles::with_exact_cap(4096);
+        // Positive and negative values over nine decades, a zero, an out-of-range huge one.
+        let mut v: Vec<f64> = (0..n)
+            .map(|i| {
+                let u = ((i as u64 * 2_654_435_761) % 1_000_003) as f64 / 1_000_003.0;
+                let m = 10f64.powf(-3.0 + 9.0 * u);
+                if i % 3 == 0 { -m } else { m }
+            })
+            .collect();
+        v.push(0.0);
+        v.push(1e300);
+        for x in &v {
+            p.push(*x);
+        }
+        assert!(!p.is_exact());
+        assert_eq!(p.count(), v.len() as u64);
+        for q in [0.0, 0.1, 10.0, 33.0, 34.0, 50.0, 95.0, 99.0, 99.99, 100.0] {
+            let exact = percentile(&v, q).unwrap();
+            let got = p.percentile(q).unwrap();
+            assert!(
+                (got - exact).abs() <= Percentiles::RELATIVE_ERROR * exact.abs() * 1.0001,
+                "p{q}: {got} vs exact {exact}"
+            );
+        }
+        assert_eq!(p.percentile(100.0), Some(1e300));
     }
 }

@@ -697,7 +697,7 @@ impl Walker {
                     }
                     let mut acc = Accumulator::default();
                     return Some(Step::Staged(
-                        mcap::parse_record(opcode, data)
+                        parse_record(opcode, data)
                             .map(|r| acc.take(r))
                             .map(|()| acc)
                             .map_err(|e| e.to_string()),
@@ -748,7 +748,7 @@ fn for_each_record(
 /// (the decompressor allocates them), every inner record is bounded by the declared
 /// uncompressed size, and the CRC is checked.
 fn read_chunk(body: &[u8]) -> Result<Accumulator, String> {
-    let header = match mcap::parse_record(op::CHUNK, body).map_err(|e| e.to_string())? {
+    let header = match parse_record(op::CHUNK, body)? {
         Record::Chunk { header, .. } => header,
         _ => return Err("not a chunk".into()),
     };
@@ -769,13 +769,13 @@ fn read_chunk(body: &[u8]) -> Result<Accumulator, String> {
     let mut staged = Accumulator::default();
     let mut bad = None;
     for_each_record(&one, opts, |opcode, inner| {
-        match mcap::parse_record(opcode, inner) {
+        match parse_record(opcode, inner) {
             Ok(r) => {
                 staged.take(r);
                 true
             }
             Err(e) => {
-                bad = Some(e.to_string());
+                bad = Some(e);
                 false
             }
         }
@@ -785,6 +785,100 @@ fn read_chunk(body: &[u8]) -> Result<Accumulator, String> {
         Some(e) => Err(e),
         None => Ok(staged),
     }
+}
+
+/// `mcap::parse_record` after [`lengths_fit`]: the parser reserves each string, byte
+/// field and map at its declared length before reading it, so a lying length in a small
+/// record would ask for up to 4 GiB (and abort the process); such a record is an error.
+fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    lengths_fit(opcode, body)?;
+    mcap::parse_record(opcode, body).map_err(|e| e.to_string())
+}
+
+/// Checks that every length-prefixed field of an MCAP record (strings, byte fields,
+/// maps and arrays, per the MCAP specification's record layouts) lies within the
+/// record's body. Fixed fields missing at the end are left to the parser.
+fn lengths_fit(opcode: u8, body: &[u8]) -> Result<(), String> {
+    /// Field kinds, in record order.
+    #[derive(Clone, Copy)]
+    enum F {
+        /// A fixed field of this many bytes.
+        Fixed(usize),
+        /// u32 byte length, then that many bytes (a string, a byte array, a map of
+        /// fixed-size entries).
+        Len32,
+        /// u64 byte length, then that many bytes.
+        Len64,
+        /// u32 byte length, then string pairs (each a `Len32`) filling it.
+        StrMap,
+    }
+    use F::*;
+    let fields: &[F] = match opcode {
+        op::HEADER => &[Len32, Len32],
+        op::SCHEMA => &[Fixed(2), Len32, Len32, Len32],
+        op::CHANNEL => &[Fixed(4), Len32, Len32, StrMap],
+        op::CHUNK => &[Fixed(28), Len32, Len64],
+        op::MESSAGE_INDEX => &[Fixed(2), Len32],
+        op::CHUNK_INDEX => &[Fixed(32), Len32, Fixed(8), Len32],
+        op::ATTACHMENT => &[Fixed(16), Len32, Len32, Len64],
+        op::ATTACHMENT_INDEX => &[Fixed(40), Len32, Len32],
+        op::STATISTICS => &[Fixed(38), Len32],
+        op::METADATA => &[Len32, StrMap],
+        op::METADATA_INDEX => &[Fixed(16), Len32],
+        _ => &[],
+    };
+    let name = |opcode: u8| format!("record 0x{opcode:02x}");
+    let mut rest = body;
+    let take = |n: u64, rest: &mut &[u8]| -> Result<(), String> {
+        match usize::try_from(n).ok().filter(|n| *n <= rest.len()) {
+            Some(n) => {
+                *rest = &rest[n..];
+                Ok(())
+            }
+            None => Err(format!(
+                "{} declares a field of {n} bytes with {} left in its {}-byte body (damaged)",
+                name(opcode),
+                rest.len(),
+                body.len()
+            )),
+        }
+    };
+    fn len32(rest: &[u8]) -> Option<u64> {
+        rest.get(..4)
+            .map(|b| u64::from(u32::from_le_bytes(b.try_into().expect("4 bytes"))))
+    }
+    for f in fields {
+        match *f {
+            Fixed(n) => {
+                if rest.len() < n {
+                    return Ok(());
+                }
+                rest = &rest[n..];
+            }
+            Len32 | StrMap => {
+                let Some(n) = len32(rest) else { return Ok(()) };
+                rest = &rest[4..];
+                let mut inner = rest;
+                take(n, &mut rest)?;
+                if matches!(f, StrMap) {
+                    inner = &inner[..n as usize];
+                    while let Some(k) = len32(inner) {
+                        inner = &inner[4..];
+                        take(k, &mut inner)?;
+                    }
+                }
+            }
+            Len64 => {
+                let Some(b) = rest.get(..8) else {
+                    return Ok(());
+                };
+                let n = u64::from_le_bytes(b.try_into().expect("8 bytes"));
+                rest = &rest[8..];
+                take(n, &mut rest)?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Largest uncompressed chunk accepted, bytes.
