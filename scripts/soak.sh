@@ -18,7 +18,10 @@
 #                     (default: a new directory under /tmp)
 #   UPDRAFT_BIN       the updraft binary (default target/release/updraft; it is copied, so
 #                     a rebuild during the soak does not change the binary under test)
-#   SOAK_ARGS         extra arguments for `updraft run` (e.g. "--scenario climatology")
+#   SOAK_ARGS         extra arguments for `updraft run`; default: the default scenario with a
+#                     40 km region (in the 4 km one the thermal's drift carries the aircraft
+#                     out after 2 812 s, ending the run before the hour), as
+#                     "--scenario DIR/soak.toml"
 set -euo pipefail
 
 duration=${1:-3600}
@@ -35,6 +38,15 @@ for v in "$duration" "$interval" "$warmup" "$bound"; do
 done
 [[ -x $bin ]] || { echo "soak: no updraft binary at $bin (cargo build --release)" >&2; exit 2; }
 cp "$bin" "$dir/updraft"
+
+if [[ -z ${SOAK_ARGS:-} ]]; then
+    "$dir/updraft" scenario default |
+        sed 's/^region_size_m = 4000.0$/region_size_m = 40000.0/; s/^name = "paper-default"$/name = "soak"/' \
+            >"$dir/soak.toml"
+    grep -q '^region_size_m = 40000.0$' "$dir/soak.toml" ||
+        { echo "soak: could not widen the default scenario's region" >&2; exit 2; }
+    SOAK_ARGS="--scenario $dir/soak.toml"
+fi
 
 samples=$dir/rss.csv
 echo "t_s,pid,process,phase,rss_kib" >"$samples"
