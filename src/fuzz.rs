@@ -1014,11 +1014,30 @@ mod targets {
         }
     }
 
-    /// A small recorded flight as MCAP: a synthetic run, short enough to fuzz fast.
+    /// Small recorded flights as MCAP: a synthetic run of 0.3 s as the recorder writes
+    /// it (zstd chunks) and the same uncompressed in small chunks (the mutations reach
+    /// the records inside them; foreign writers do this).
     fn mcap_seeds() -> Vec<Vec<u8>> {
-        let full = updraft_flight_recorder::synthetic::synthetic_run(0.5, 3).to_mcap_bytes();
-        eprintln!("mcap seed: {} bytes", full.len());
-        vec![full]
+        let mut run = updraft_flight_recorder::synthetic::synthetic_run(0.3, 3);
+        let zstd = run.to_mcap_bytes();
+        run.clouds.clear();
+        let small = run.to_mcap_bytes();
+        let opts = mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(4096))
+            .profile("");
+        let mut w = opts.create(Cursor::new(Vec::new())).expect("in memory");
+        for r in mcap::read::ChunkFlattener::new(&small).expect("a valid file") {
+            if let mcap::records::Record::Metadata(m) = r.expect("a valid record") {
+                w.write_metadata(&m).expect("in memory");
+            }
+        }
+        for m in mcap::MessageStream::new(&small).expect("a valid file") {
+            w.write(&m.expect("a valid message")).expect("in memory");
+        }
+        w.finish().expect("in memory");
+        let plain = w.into_inner().into_inner();
+        vec![zstd, plain]
     }
 
     pub fn mcap() -> Target {
@@ -1053,27 +1072,43 @@ mod targets {
                     Ok(l) => l,
                     Err(e) => return named("open", e),
                 };
-                let _ =
-                    crate::log_cmd::info_text(&log, Path::new("fuzz.mcap"), rng.random_bool(0.1));
-                let s = crate::log_cmd::log_summary(&log);
-                let _ = format!("{}", s.summary);
-                let _ = crate::log_cmd::undecodable(&log);
                 if let Err(e) = log.losses() {
                     named("losses", e)?;
                 }
                 if let Err(e) = log.scenario() {
                     named("scenario", e)?;
                 }
-                let topics: Vec<String> = log.channels().iter().map(|c| c.topic.clone()).collect();
-                for topic in topics {
-                    let fmt = if rng.random_bool(0.5) {
-                        ExportFormat::Csv
-                    } else {
-                        ExportFormat::Jsonl
-                    };
-                    let mut sink = std::io::sink();
-                    if let Err(e) = export_topic(&log, &topic, fmt, &mut sink) {
-                        named("export", e)?;
+                // One of the readers per case (each walks the file again).
+                match rng.random_range(0..4u32) {
+                    0 => {
+                        let _ = crate::log_cmd::info_text(
+                            &log,
+                            Path::new("f.mcap"),
+                            rng.random_bool(0.1),
+                        );
+                    }
+                    1 => {
+                        let s = crate::log_cmd::log_summary(&log);
+                        let _ = s.summary.to_string();
+                    }
+                    2 => {
+                        let _ = crate::log_cmd::undecodable(&log);
+                    }
+                    _ => {
+                        let topics: Vec<String> =
+                            log.channels().iter().map(|c| c.topic.clone()).collect();
+                        let topic = match topics.len() {
+                            0 => "plant/truth".to_string(),
+                            n => topics[rng.random_range(0..n)].clone(),
+                        };
+                        let fmt = if rng.random_bool(0.5) {
+                            ExportFormat::Csv
+                        } else {
+                            ExportFormat::Jsonl
+                        };
+                        if let Err(e) = export_topic(&log, &topic, fmt, &mut std::io::sink()) {
+                            named("export", e)?;
+                        }
                     }
                 }
                 Ok(())
@@ -1257,5 +1292,39 @@ mod regressions {
             .to_string();
         assert!(e.len() < 1000, "{} bytes: {e}", e.len());
         assert!(e.contains("line 1"), "{e}");
+    }
+}
+
+/// The seeds reach the parsers' deep paths: the MAVLink seeds close live ticks of the
+/// bridge, the MCAP seeds open with their messages, the scenario seeds are accepted.
+mod seeds {
+    use super::*;
+
+    #[test]
+    fn mavlink_seeds_close_live_ticks() {
+        use updraft_mavlink_bridge::bridge::{BridgeConfig, MavlinkBridge};
+        let all = targets::mavlink_frames().seeds.concat();
+        let mut b = MavlinkBridge::new(
+            &updraft_interfaces::Scenario::default(),
+            BridgeConfig::default(),
+        );
+        b.receive(1_000_000, &all, false);
+        let mut ticks = 0;
+        while b.take_live_tick().is_some() {
+            ticks += 1;
+        }
+        assert!(ticks >= 3, "{ticks} live ticks");
+    }
+
+    #[test]
+    fn mcap_seeds_hold_the_run() {
+        for s in targets::mcap().seeds {
+            let log = updraft_flight_recorder::FlightLog::from_bytes(&s).expect("a valid log");
+            assert!(log.warnings().is_empty(), "{:?}", log.warnings());
+            assert!(
+                log.topic_count("plant/truth") >= 15 && log.topic_count("thermal/estimate") >= 1
+            );
+            assert!(log.scenario().is_ok());
+        }
     }
 }
