@@ -1261,6 +1261,35 @@ mod regressions {
         }
     }
 
+    /// A shard `1/N` with a huge N (a damaged campaign.json) made `merge` list every
+    /// missing shard by name (a 1.6 GB allocation for N = 10^8, unbounded beyond); the
+    /// message now names the first 8 and counts the rest.
+    #[test]
+    fn merge_of_a_shard_of_a_huge_count() {
+        let mut v: serde_json::Value =
+            serde_json::from_slice(&file("tests/data/fuzz/shard1-campaign.json")).expect("JSON");
+        v["shard"] = serde_json::json!([1, 1u64 << 40]);
+        v["runs"] = serde_json::json!(u64::MAX);
+        let info: updraft_campaign::io::CampaignInfo = serde_json::from_value(v).expect("valid");
+        let csv = String::from_utf8(file("tests/data/fuzz/shard1-runs.csv")).expect("UTF-8");
+        let rows = updraft_campaign::io::parse_runs_csv(&csv, Path::new("runs.csv"))
+            .expect("valid")
+            .into_iter()
+            .map(|(_, r)| r)
+            .collect();
+        let part = updraft_campaign::Campaign { info, rows };
+        let mut result = None;
+        let peak =
+            peak_alloc(|| result = Some(updraft_campaign::merge([(PathBuf::from("m1"), part)])));
+        assert!(peak < 1 << 20, "allocated {peak} bytes");
+        let e = result.expect("ran").expect_err("incomplete").to_string();
+        assert!(
+            e.contains("missing: 2/1099511627776, 3/1099511627776")
+                && e.contains("and 1099511627767 more"),
+            "{e}"
+        );
+    }
+
     /// A huge key or value in `--vary`/`--set` (or a TOML line) was echoed whole into
     /// the error (1 MiB of message); each line of the message is now cut at 240 bytes.
     #[test]

@@ -132,7 +132,11 @@ pub fn merge(parts: impl IntoIterator<Item = (PathBuf, Campaign)>) -> Result<Cam
     }
     let (_, info) = first.ok_or_else(|| Error::Merge("no shard to merge".into()))?;
     rows.sort_by_key(|(key, _)| *key);
-    let expected = info.runs * info.estimators.len() * info.vary_values.len().max(1);
+    // Saturating: a damaged campaign.json may declare any count.
+    let expected = info
+        .runs
+        .saturating_mul(info.estimators.len())
+        .saturating_mul(info.vary_values.len().max(1));
     for w in rows.windows(2) {
         if w[0].0 == w[1].0 {
             let r = &w[0].1;
@@ -146,12 +150,23 @@ pub fn merge(parts: impl IntoIterator<Item = (PathBuf, Campaign)>) -> Result<Cam
     if rows.len() != expected {
         let mut given: Vec<String> = shards.iter().map(|s| s.to_string()).collect();
         given.sort();
+        // The first few missing shards by name, then how many more (N may be huge).
+        const LISTED: usize = 8;
         let missing = match shards.first().map(|s| s.n()) {
-            Some(n) if shards.iter().all(|s| s.n() == n) => (1..=n)
-                .filter(|k| shards.iter().all(|s| s.k() != *k))
-                .map(|k| format!("{k}/{n}"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            Some(n) if shards.iter().all(|s| s.n() == n) => {
+                let given: std::collections::BTreeSet<usize> =
+                    shards.iter().map(|s| s.k()).collect();
+                let count = n - given.len();
+                let mut listed: Vec<String> = (1..=n)
+                    .filter(|k| !given.contains(k))
+                    .take(LISTED)
+                    .map(|k| format!("{k}/{n}"))
+                    .collect();
+                if count > LISTED {
+                    listed.push(format!("and {} more", count - LISTED));
+                }
+                listed.join(", ")
+            }
             _ => String::new(),
         };
         return Err(Error::Merge(format!(

@@ -61,20 +61,53 @@ pub fn mean_std(values: &[f64]) -> (Option<f64>, Option<f64>, u64) {
 /// over the values and their squares (`σ² = E[x²] − E[x]²`, clamped at 0: the form for
 /// a signed residual whose RMS is wanted too), and their count.
 pub fn mean_std_rms(values: &[f64]) -> (Option<f64>, Option<f64>, Option<f64>, u64) {
-    let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    let n = v.len();
-    if n == 0 {
-        return (None, None, None, 0);
+    let mut acc = MeanStdRms::default();
+    for v in values {
+        acc.push(*v);
     }
-    let mean = v.iter().sum::<f64>() / n as f64;
-    let ms = v.iter().map(|x| x * x).sum::<f64>() / n as f64;
-    let var = (ms - mean * mean).max(0.0);
-    (
-        finite(mean),
-        finite(var.sqrt()),
-        finite(ms.sqrt()),
-        n as u64,
-    )
+    acc.get()
+}
+
+/// [`mean_std_rms`] as a running accumulator: the count, the sum and the sum of
+/// squares of the finite values pushed (O(1) memory, for a figure of every tick).
+#[derive(Debug, Clone, Copy)]
+pub struct MeanStdRms {
+    n: u64,
+    sum: f64,
+    sum_sq: f64,
+}
+
+impl Default for MeanStdRms {
+    fn default() -> Self {
+        // -0.0, the identity of addition (as `Iterator::sum` of f64 starts).
+        Self {
+            n: 0,
+            sum: -0.0,
+            sum_sq: -0.0,
+        }
+    }
+}
+
+impl MeanStdRms {
+    /// Adds a value; a non-finite one is dropped.
+    pub fn push(&mut self, x: f64) {
+        if x.is_finite() {
+            self.n += 1;
+            self.sum += x;
+            self.sum_sq += x * x;
+        }
+    }
+
+    /// Mean, standard deviation, root mean square and count of the values so far.
+    pub fn get(&self) -> (Option<f64>, Option<f64>, Option<f64>, u64) {
+        if self.n == 0 {
+            return (None, None, None, 0);
+        }
+        let mean = self.sum / self.n as f64;
+        let ms = self.sum_sq / self.n as f64;
+        let var = (ms - mean * mean).max(0.0);
+        (finite(mean), finite(var.sqrt()), finite(ms.sqrt()), self.n)
+    }
 }
 
 /// Values collected for nearest-rank percentiles in bounded memory: exact (every value

@@ -323,8 +323,8 @@ fn stats(values: &[f64]) -> Stats {
     }
 }
 
-fn residual(values: &[f64]) -> Residual {
-    let (mean, std, rms, count) = stats::mean_std_rms(values);
+fn residual(values: &stats::MeanStdRms) -> Residual {
+    let (mean, std, rms, count) = values.get();
     Residual {
         mean,
         std,
@@ -363,9 +363,10 @@ pub fn summarize(
 
 /// The summary from streams of messages, each in time order (estimates by their sim
 /// time, energy rates by their source time): the one implementation behind
-/// [`summarize`]. It holds the latest truth and a few scalars per estimate and per
-/// energy rate (the percentiles are exact), never the messages: a log file is
-/// summarised in memory that does not grow with the flight's truth or sensor data.
+/// [`summarize`]. It holds the latest truth, a few scalars per estimate (48 B: the
+/// percentiles and the lock time are exact) and running sums of the energy rates'
+/// residuals, never the messages: a log file is summarised in memory that does not
+/// grow with the flight's truth, sensor or energy-rate data.
 /// `nav_count` is only counted.
 pub fn summarize_streams(
     scenario: &Scenario,
@@ -383,7 +384,8 @@ pub fn summarize_streams(
     let mut prop = 0.0;
     let (mut n_truths, mut n_estimates, mut n_energy) = (0u64, 0u64, 0u64);
     let mut scored = Vec::new();
-    let mut residuals: Vec<f64> = Vec::new();
+    // O(1): the residual of every energy rate (50 Hz) is summed, not kept.
+    let mut residuals = stats::MeanStdRms::default();
     loop {
         let t_truth = truths.peek().map(|t| t.header.sim_time_ns);
         let t_est = estimates.peek().map(|e| e.header.sim_time_ns);
