@@ -497,6 +497,15 @@ fn run(t: &Target, n: u64) -> Report {
             }
             None => report.accepted += 1,
         }
+        if report.cases % 100_000 == 0 {
+            println!(
+                "fuzz {} progress: {} cases, {} failures, {:.0} s",
+                t.name,
+                report.cases,
+                report.cases - report.accepted,
+                started.elapsed().as_secs_f64()
+            );
+        }
     }
     report.seconds = started.elapsed().as_secs_f64();
     report
@@ -1287,6 +1296,40 @@ mod regressions {
             e.contains("missing: 2/1099511627776, 3/1099511627776")
                 && e.contains("and 1099511627767 more"),
             "{e}"
+        );
+    }
+
+    /// The same through a metadata map whose byte length covers its key only: the
+    /// parser reads the value's length past the map (the 10⁶-case run's case 93 362).
+    #[test]
+    fn mcap_metadata_map_shorter_than_its_strings() {
+        let mut f = mcap::MAGIC.to_vec();
+        f.push(0x01);
+        f.extend_from_slice(&8u64.to_le_bytes());
+        f.extend_from_slice(&[0; 8]);
+        // Metadata: name "r"; map of 5 bytes: key "k"; then a value length of 1.85 GB.
+        let mut body = Vec::new();
+        body.extend_from_slice(&1u32.to_le_bytes());
+        body.push(b'r');
+        body.extend_from_slice(&5u32.to_le_bytes());
+        body.extend_from_slice(&1u32.to_le_bytes());
+        body.push(b'k');
+        body.extend_from_slice(&0x6E65_7073u32.to_le_bytes());
+        body.extend_from_slice(b"v");
+        f.push(0x0C);
+        f.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        f.extend_from_slice(&body);
+        f.extend_from_slice(mcap::MAGIC);
+        let mut result = None;
+        let peak = peak_alloc(|| result = Some(updraft_flight_recorder::FlightLog::from_bytes(&f)));
+        assert!(peak < 1 << 20, "allocated {peak} bytes");
+        let text = match result.expect("ran") {
+            Ok(log) => log.warnings().join("; "),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            text.contains("record 0x0c declares a field of 1852141683 bytes"),
+            "{text}"
         );
     }
 

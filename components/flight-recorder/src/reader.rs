@@ -809,7 +809,8 @@ fn lengths_fit(opcode: u8, body: &[u8]) -> Result<(), String> {
         Len32,
         /// u64 byte length, then that many bytes.
         Len64,
-        /// u32 byte length, then string pairs (each a `Len32`) filling it.
+        /// u32 byte length, then key and value strings (each a `Len32`) read until
+        /// that many bytes are consumed.
         StrMap,
     }
     use F::*;
@@ -855,16 +856,22 @@ fn lengths_fit(opcode: u8, body: &[u8]) -> Result<(), String> {
                 }
                 rest = &rest[n..];
             }
-            Len32 | StrMap => {
+            Len32 => {
                 let Some(n) = len32(rest) else { return Ok(()) };
                 rest = &rest[4..];
-                let mut inner = rest;
                 take(n, &mut rest)?;
-                if matches!(f, StrMap) {
-                    inner = &inner[..n as usize];
-                    while let Some(k) = len32(inner) {
-                        inner = &inner[4..];
-                        take(k, &mut inner)?;
+            }
+            StrMap => {
+                let Some(n) = len32(rest) else { return Ok(()) };
+                rest = &rest[4..];
+                // As mcap parses it: a key and a value string in turn until `n` bytes
+                // are consumed, each bounded by the record's body, not by `n`.
+                let start = rest.len();
+                while ((start - rest.len()) as u64) < n {
+                    for _ in 0..2 {
+                        let Some(k) = len32(rest) else { return Ok(()) };
+                        rest = &rest[4..];
+                        take(k, &mut rest)?;
                     }
                 }
             }
