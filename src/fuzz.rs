@@ -497,7 +497,7 @@ fn run(t: &Target, n: u64) -> Report {
             }
             None => report.accepted += 1,
         }
-        if report.cases % 100_000 == 0 {
+        if report.cases.is_multiple_of(100_000) {
             println!(
                 "fuzz {} progress: {} cases, {} failures, {:.0} s",
                 t.name,
