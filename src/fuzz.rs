@@ -1270,6 +1270,49 @@ mod regressions {
         }
     }
 
+    /// A runs.csv field or header of 10 kB was quoted whole in the error (the 10⁶-case
+    /// run: 87 of 10⁶ errors over 4 KiB, up to 26 kB); the message's lines are cut.
+    #[test]
+    fn runs_csv_errors_cut_a_huge_field() {
+        let csv = String::from_utf8(file("tests/data/fuzz/shard1-runs.csv")).expect("UTF-8");
+        let mut lines: Vec<String> = csv.lines().map(str::to_string).collect();
+        let mut cells: Vec<String> = lines[1].split(',').map(str::to_string).collect();
+        cells[18] = "7".repeat(10_000) + "x";
+        lines[1] = cells.join(",");
+        let bad_value = lines.join("\n");
+        lines[0] = lines[0].replace("wrong_locks", &"w".repeat(10_000));
+        let bad_header = lines.join("\n");
+        for text in [bad_value, bad_header] {
+            let e = updraft_campaign::io::parse_runs_csv(&text, Path::new("runs.csv"))
+                .expect_err("bad")
+                .to_string();
+            assert!(e.len() < 600, "{} bytes: {e}", e.len());
+            assert!(e.contains("line 2") && e.contains("(a line of 1"), "{e}");
+        }
+    }
+
+    /// A `model allen` cell of 10 kB was quoted whole in the error (the 10⁶-case run: 10
+    /// errors of 5–28 kB); the message's lines are cut.
+    #[test]
+    fn allen_csv_errors_cut_a_huge_cell() {
+        let text = format!(
+            "zi_m,wstar_mps,h_m,r_m\n1400,2.{},300,20\n",
+            "5x".repeat(5000)
+        );
+        let e = crate::model_cmd::allen_csv(
+            updraft_models::updraft::UpdraftModel::AllenReference,
+            Cursor::new(text),
+            std::io::sink(),
+        )
+        .expect_err("not a number")
+        .to_string();
+        assert!(e.len() < 400, "{} bytes: {e}", e.len());
+        assert!(
+            e.starts_with("line 2: wstar_mps = \"2.5x5x") && e.contains("(a line of 10"),
+            "{e}"
+        );
+    }
+
     /// A shard `1/N` with a huge N (a damaged campaign.json) made `merge` list every
     /// missing shard by name (a 1.6 GB allocation for N = 10^8, unbounded beyond); the
     /// message now names the first 8 and counts the rest.

@@ -6,6 +6,7 @@ use std::io::{BufRead, Write};
 use updraft_models::updraft::{self, RegionSink, ThermalGains, UpdraftModel};
 
 use crate::CliResult;
+use updraft_interfaces::files::clip_message;
 
 #[derive(Subcommand)]
 pub enum ModelCommand {
@@ -103,8 +104,14 @@ fn bounded_lines(mut input: impl BufRead) -> impl Iterator<Item = Result<String,
     })
 }
 
-/// Evaluates `model` on every CSV row of `input`; writes the rows with the outputs.
-pub fn allen_csv(model: UpdraftModel, input: impl BufRead, mut out: impl Write) -> CliResult {
+/// Evaluates `model` on every CSV row of `input`; writes the rows with the outputs. An
+/// error names the line and the column; a quoted cell or header of any length is cut
+/// ([`clip_message`]).
+pub fn allen_csv(model: UpdraftModel, input: impl BufRead, out: impl Write) -> CliResult {
+    allen_rows(model, input, out).map_err(|e| clip_message(&e.to_string()).into())
+}
+
+fn allen_rows(model: UpdraftModel, input: impl BufRead, mut out: impl Write) -> CliResult {
     let mut lines = bounded_lines(input).enumerate();
     let header = loop {
         match lines.next() {

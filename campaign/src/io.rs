@@ -16,6 +16,7 @@ use crate::spec::{By, Estimator, EstimatorKind, FILTER_PARTICLES, Shard};
 use crate::{Campaign, Error};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use updraft_interfaces::files::clip_message;
 use updraft_interfaces::{Drawn, UpdraftModel};
 
 /// Rows of every run and estimator.
@@ -520,11 +521,12 @@ fn runs_csv_full_header() -> Vec<String> {
 /// The rows of runs.csv text (`path` names the file in errors), each with its line
 /// number (the header is line 1). An error names the file, the line and the column.
 pub fn parse_runs_csv(text: &str, path: &Path) -> Result<Vec<(u64, RunRow)>, Error> {
+    // The message may quote a field of any length: it is clipped.
     let fail = |line: Option<u64>, message: String| Error::File {
         path: path.to_path_buf(),
         message: match line {
-            Some(l) => format!("line {l}: {message}"),
-            None => message,
+            Some(l) => format!("line {l}: {}", clip_message(&message)),
+            None => clip_message(&message),
         },
     };
     let mut r = csv::Reader::from_reader(text.as_bytes());

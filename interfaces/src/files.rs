@@ -14,6 +14,46 @@ use std::fs::{File, OpenOptions};
 use std::io::Read;
 use std::path::Path;
 
+/// Longest line of an error message about an input, bytes: a longer one (a key, a value
+/// or a line quoted from a huge input) is cut, with its length said.
+pub const MAX_ERROR_LINE_BYTES: usize = 240;
+
+/// Most lines of an error message about an input (a multi-line value quoted in it).
+pub const MAX_ERROR_LINES: usize = 12;
+
+/// `m` with each line cut to [`MAX_ERROR_LINE_BYTES`] and at most [`MAX_ERROR_LINES`]
+/// lines: an error that quotes its input stays short.
+pub fn clip_message(m: &str) -> String {
+    if m.len() <= MAX_ERROR_LINE_BYTES && !m.contains('\n') {
+        return m.to_string();
+    }
+    let lines = m.split('\n').count();
+    let mut out = String::new();
+    for (i, line) in m.split('\n').enumerate() {
+        if i == MAX_ERROR_LINES {
+            out.push_str(&format!("\n… ({} more lines)", lines - i));
+            break;
+        }
+        if i > 0 {
+            out.push('\n');
+        }
+        if line.len() > MAX_ERROR_LINE_BYTES {
+            let cut = (0..=MAX_ERROR_LINE_BYTES)
+                .rev()
+                .find(|&i| line.is_char_boundary(i))
+                .unwrap_or(0);
+            out.push_str(&format!(
+                "{}… (a line of {} bytes)",
+                &line[..cut],
+                line.len()
+            ));
+        } else {
+            out.push_str(line);
+        }
+    }
+    out
+}
+
 /// Largest text input (scenario TOML, CSV on stdin, …) read whole, bytes (64 MiB).
 pub const MAX_TEXT_INPUT_BYTES: u64 = 64 << 20;
 

@@ -9,6 +9,8 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+use crate::files::clip_message;
+
 use crate::messages::MAX_THERMALS;
 
 /// Updraft model used for the truth (`thermal_field.truth_model`) or by the
@@ -976,49 +978,14 @@ pub enum ScenarioError {
     Invalid(Vec<String>),
 }
 
-/// Longest line of a [`ScenarioError`]'s message, bytes: a longer one (a key, a value
-/// or a TOML line quoted from a huge input) is cut, with its length said.
-const MAX_ERROR_LINE_BYTES: usize = 240;
-
-/// Most lines of one [`ScenarioError`] message (a multi-line value quoted in it).
-const MAX_ERROR_LINES: usize = 12;
-
-/// Writes `m` with each line cut to [`MAX_ERROR_LINE_BYTES`] and at most
-/// [`MAX_ERROR_LINES`] lines.
-fn write_clipped(f: &mut fmt::Formatter<'_>, m: &str) -> fmt::Result {
-    let lines = m.split('\n').count();
-    for (i, line) in m.split('\n').enumerate() {
-        if i == MAX_ERROR_LINES {
-            return write!(f, "\n… ({} more lines)", lines - i);
-        }
-        if i > 0 {
-            f.write_str("\n")?;
-        }
-        if line.len() > MAX_ERROR_LINE_BYTES {
-            let cut = (0..=MAX_ERROR_LINE_BYTES)
-                .rev()
-                .find(|&i| line.is_char_boundary(i))
-                .unwrap_or(0);
-            write!(f, "{}… (a line of {} bytes)", &line[..cut], line.len())?;
-        } else {
-            f.write_str(line)?;
-        }
-    }
-    Ok(())
-}
-
 impl fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Parse(m) => {
-                f.write_str("scenario is not valid: ")?;
-                write_clipped(f, m)
-            }
+            Self::Parse(m) => write!(f, "scenario is not valid: {}", clip_message(m)),
             Self::Invalid(v) => {
                 write!(f, "scenario is not valid:")?;
                 for m in v {
-                    f.write_str("\n  - ")?;
-                    write_clipped(f, m)?;
+                    write!(f, "\n  - {}", clip_message(m))?;
                 }
                 Ok(())
             }
