@@ -805,12 +805,11 @@ mod targets {
                     ) else {
                         return Ok(());
                     };
-                    let info: updraft_campaign::io::CampaignInfo = match serde_json::from_str(json)
-                    {
+                    let path = PathBuf::from(format!("shard{i}/runs.csv"));
+                    let info = match updraft_campaign::io::parse_campaign_json(json, &path) {
                         Ok(info) => info,
                         Err(e) => return named("campaign.json", e),
                     };
-                    let path = PathBuf::from(format!("shard{i}/runs.csv"));
                     let rows = match updraft_campaign::io::parse_runs_csv(csv, &path) {
                         Ok(r) => r.into_iter().map(|(_, r)| r).collect(),
                         Err(e) => return named("runs.csv", e),
@@ -1310,6 +1309,22 @@ mod regressions {
         assert!(
             e.starts_with("line 2: wstar_mps = \"2.5x5x") && e.contains("(a line of 10"),
             "{e}"
+        );
+    }
+
+    /// A campaign.json value of 5 kB was quoted whole in serde's error (the 10⁶-case
+    /// run: 26 errors of 5–157 kB); the message's lines are cut.
+    #[test]
+    fn campaign_json_errors_cut_a_huge_value() {
+        let json = String::from_utf8(file("tests/data/fuzz/shard1-campaign.json")).expect("UTF-8");
+        let json = json.replace("\"rapf\"", &format!("\"rapf{}\"", "x".repeat(5000)));
+        let e = updraft_campaign::io::parse_campaign_json(&json, Path::new("campaign.json"))
+            .expect_err("unknown estimator")
+            .to_string();
+        assert!(
+            e.len() < 600 && e.contains("unknown variant `rapfxxx"),
+            "{} bytes: {e}",
+            e.len()
         );
     }
 

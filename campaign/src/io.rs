@@ -682,14 +682,20 @@ fn pretty<T: Serialize>(v: &T) -> String {
     serde_json::to_string_pretty(v).expect("plain data serializes") + "\n"
 }
 
+/// The settings of campaign.json text (`path` names the file in errors; a quoted value
+/// of any length is cut).
+pub fn parse_campaign_json(text: &str, path: &Path) -> Result<CampaignInfo, Error> {
+    serde_json::from_str(text).map_err(|e| Error::File {
+        path: path.to_path_buf(),
+        message: clip_message(&e.to_string()),
+    })
+}
+
 /// Reads a campaign's directory back: its campaign.json and runs.csv. Every row must
 /// belong to the settings; an error names the file (and line).
 pub fn read_dir(dir: &Path) -> Result<Campaign, Error> {
     let (path, text) = read(dir, CAMPAIGN_JSON)?;
-    let info: CampaignInfo = serde_json::from_str(&text).map_err(|e| Error::File {
-        path,
-        message: e.to_string(),
-    })?;
+    let info = parse_campaign_json(&text, &path)?;
     let (path, text) = read(dir, RUNS_CSV)?;
     let mut rows = Vec::new();
     for (line, row) in parse_runs_csv(&text, &path)? {
