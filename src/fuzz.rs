@@ -1328,6 +1328,24 @@ mod regressions {
         );
     }
 
+    /// The bridge queued one empty live tick per tick skipped by an ATTITUDE far ahead
+    /// in time (a clock jump): 1.9 GB at case 611 312 of the 10⁶-case run, which this
+    /// replays; the queue is now capped at 4096 ticks.
+    #[test]
+    fn mavlink_clock_jump_queues_bounded_ticks() {
+        let t = targets::mavlink_bridge();
+        let case = 611_312u64;
+        let h = t.name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x1000_0000_01b3)
+        });
+        let mut rng = Pcg64Mcg::seed_from_u64(1 ^ h ^ case.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let input = generate(&t, &mut rng);
+        let mut result = None;
+        let peak = peak_alloc(|| result = Some((t.check)(&input, &mut rng)));
+        assert!(peak < 64 << 20, "allocated {} MiB", peak >> 20);
+        assert_eq!(result.expect("ran"), Ok(()));
+    }
+
     /// A shard `1/N` with a huge N (a damaged campaign.json) made `merge` list every
     /// missing shard by name (a 1.6 GB allocation for N = 10^8, unbounded beyond); the
     /// message now names the first 8 and counts the rest.

@@ -173,6 +173,9 @@ impl Default for BridgeConfig {
     }
 }
 
+/// Most live ticks queued for the caller (at 50 Hz, 82 s of telemetry).
+const MAX_QUEUED_TICKS: usize = 4096;
+
 /// Counters of the bridge (all since start).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct BridgeStats {
@@ -634,10 +637,12 @@ impl MavlinkBridge {
     /// skipped: they are published empty).
     fn close_live_ticks(&mut self, received_ns: u64, t_ns: u64) {
         let k = self.tick_of(t_ns);
-        if k < self.next_live_tick || self.live.len() > 4096 {
+        if k < self.next_live_tick || self.live.len() > MAX_QUEUED_TICKS {
             return; // a second ATTITUDE in the same tick, or nobody takes ticks
         }
-        while self.next_live_tick < k {
+        // Bounded: a clock jump (a time_boot_ms far ahead) names at most the queue's
+        // room of skipped ticks, not millions.
+        while self.next_live_tick < k && self.live.len() < MAX_QUEUED_TICKS {
             let tick = self.next_live_tick;
             self.live.push_back(LiveTick {
                 tick,
