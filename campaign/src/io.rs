@@ -16,6 +16,7 @@ use crate::spec::{By, Estimator, EstimatorKind, FILTER_PARTICLES, Shard};
 use crate::{Campaign, Error};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use updraft_interfaces::files::clip_message;
 use updraft_interfaces::{Drawn, UpdraftModel};
 
 /// Rows of every run and estimator.
@@ -595,11 +596,12 @@ fn runs_csv_full_header() -> Vec<String> {
 /// The rows of runs.csv text (`path` names the file in errors), each with its line
 /// number (the header is line 1). An error names the file, the line and the column.
 pub fn parse_runs_csv(text: &str, path: &Path) -> Result<Vec<(u64, RunRow)>, Error> {
+    // The message may quote a field of any length: it is clipped.
     let fail = |line: Option<u64>, message: String| Error::File {
         path: path.to_path_buf(),
         message: match line {
-            Some(l) => format!("line {l}: {message}"),
-            None => message,
+            Some(l) => format!("line {l}: {}", clip_message(&message)),
+            None => clip_message(&message),
         },
     };
     let mut r = csv::Reader::from_reader(text.as_bytes());
@@ -755,14 +757,20 @@ fn pretty<T: Serialize>(v: &T) -> String {
     serde_json::to_string_pretty(v).expect("plain data serializes") + "\n"
 }
 
+/// The settings of campaign.json text (`path` names the file in errors; a quoted value
+/// of any length is cut).
+pub fn parse_campaign_json(text: &str, path: &Path) -> Result<CampaignInfo, Error> {
+    serde_json::from_str(text).map_err(|e| Error::File {
+        path: path.to_path_buf(),
+        message: clip_message(&e.to_string()),
+    })
+}
+
 /// Reads a campaign's directory back: its campaign.json and runs.csv. Every row must
 /// belong to the settings; an error names the file (and line).
 pub fn read_dir(dir: &Path) -> Result<Campaign, Error> {
     let (path, text) = read(dir, CAMPAIGN_JSON)?;
-    let info: CampaignInfo = serde_json::from_str(&text).map_err(|e| Error::File {
-        path,
-        message: e.to_string(),
-    })?;
+    let info = parse_campaign_json(&text, &path)?;
     let (path, text) = read(dir, RUNS_CSV)?;
     let mut rows = Vec::new();
     for (line, row) in parse_runs_csv(&text, &path)? {

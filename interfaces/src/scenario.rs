@@ -9,6 +9,8 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+use crate::files::clip_message;
+
 use crate::messages::MAX_THERMALS;
 
 /// Updraft model used for the truth (`thermal_field.truth_model`) or by the
@@ -1072,11 +1074,11 @@ pub enum ScenarioError {
 impl fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Parse(m) => write!(f, "scenario is not valid: {m}"),
+            Self::Parse(m) => write!(f, "scenario is not valid: {}", clip_message(m)),
             Self::Invalid(v) => {
                 write!(f, "scenario is not valid:")?;
                 for m in v {
-                    write!(f, "\n  - {m}")?;
+                    write!(f, "\n  - {}", clip_message(m))?;
                 }
                 Ok(())
             }
