@@ -927,7 +927,9 @@ mod targets {
     /// MAVLink telemetry of the simulated autopilot (every message kind it sends).
     fn mavlink_seeds() -> Vec<Vec<u8>> {
         let run = updraft_flight_recorder::synthetic::synthetic_run(3.0, 5);
-        let mut ap = updraft_mavlink_bridge::autopilot::SimAutopilot::new(200.0);
+        let mut ap = updraft_mavlink_bridge::autopilot::SimAutopilot::new(
+            &updraft_interfaces::Scenario::default().aircraft,
+        );
         let mut seeds = Vec::new();
         for (i, t) in run.truths.iter().enumerate().step_by(25) {
             seeds.push(ap.telemetry(t.header.sim_time_ns, run.navs.get(i), run.airs.get(i)));
