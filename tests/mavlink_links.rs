@@ -305,11 +305,9 @@ fn finish(
     let _ = std::fs::remove_file(err);
 }
 
-#[test]
-fn tcpout_the_bridge_connects_to_the_autopilot() {
-    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
-    let port = listener.local_addr().unwrap().port();
-    let (run, out, err) = start("tcpout", &format!("tcpout:127.0.0.1:{port}"));
+/// The bridge's connection to `listener` (a `tcpout:` bench), non-blocking; panics
+/// after [`PATIENCE`].
+fn accept_bridge(listener: &TcpListener) -> TcpStream {
     listener.set_nonblocking(true).unwrap();
     let end = Instant::now() + PATIENCE;
     let stream = loop {
@@ -322,6 +320,15 @@ fn tcpout_the_bridge_connects_to_the_autopilot() {
         }
     };
     stream.set_nonblocking(true).unwrap();
+    stream
+}
+
+#[test]
+fn tcpout_the_bridge_connects_to_the_autopilot() {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let (run, out, err) = start("tcpout", &format!("tcpout:127.0.0.1:{port}"));
+    let stream = accept_bridge(&listener);
     let stop = Arc::new(AtomicBool::new(false));
     let back = Arc::new(Back::default());
     let (s, b) = (stop.clone(), back.clone());
@@ -458,18 +465,7 @@ fn a_lost_link_stops_the_commands_says_so_and_the_estimator_starts_afresh() {
             scenario.to_str().unwrap(),
         ],
     );
-    listener.set_nonblocking(true).unwrap();
-    let end = Instant::now() + PATIENCE;
-    let stream = loop {
-        match listener.accept() {
-            Ok((s, _)) => break s,
-            Err(e) if e.kind() == ErrorKind::WouldBlock && Instant::now() < end => {
-                std::thread::sleep(Duration::from_millis(10))
-            }
-            Err(e) => panic!("the bridge never connected: {e}"),
-        }
-    };
-    stream.set_nonblocking(true).unwrap();
+    let stream = accept_bridge(&listener);
     let stop = Arc::new(AtomicBool::new(false));
     let back = Arc::new(Back::default());
     let (s, b) = (stop.clone(), back.clone());
@@ -574,18 +570,7 @@ fn a_wrong_dialect_mavlink_1_foreign_and_corrupt_frames_are_named_and_counted() 
     let listener = TcpListener::bind("127.0.0.1:0").unwrap();
     let port = listener.local_addr().unwrap().port();
     let (run, out, err) = start("dialect", &format!("tcpout:127.0.0.1:{port}"));
-    listener.set_nonblocking(true).unwrap();
-    let end = Instant::now() + PATIENCE;
-    let stream = loop {
-        match listener.accept() {
-            Ok((s, _)) => break s,
-            Err(e) if e.kind() == ErrorKind::WouldBlock && Instant::now() < end => {
-                std::thread::sleep(Duration::from_millis(10))
-            }
-            Err(e) => panic!("the bridge never connected: {e}"),
-        }
-    };
-    stream.set_nonblocking(true).unwrap();
+    let stream = accept_bridge(&listener);
     let stop = Arc::new(AtomicBool::new(false));
     let back = Arc::new(Back::default());
     let (s, b) = (stop.clone(), back.clone());
