@@ -155,9 +155,10 @@ pub const DOMAIN_RANGE_M: f64 = 3000.0;
 /// A particle with `zi` above this has left the domain, m (deeper than any measured
 /// convective boundary layer, ≈ 5 km over deserts).
 pub const ZI_CEILING_M: f64 = 6000.0;
-/// A particle with `w*` above this has left the domain, m/s (strong convection gives
-/// 3–4 m/s).
-pub const WSTAR_CEILING_MPS: f64 = 10.0;
+/// A particle with `w*` above this has left the domain, m/s: strong convection gives
+/// 3–4 m/s; the bound stays far above every prior's tail (the `replay` scenario's
+/// w* prior, mean 6 m/s, shape 4, puts 15 % above 10 m/s).
+pub const WSTAR_CEILING_MPS: f64 = 20.0;
 /// A measurement with |Ėa| above `m g` times this is rejected, m/s of netto climb.
 pub const MAX_NETTO_MPS: f64 = 30.0;
 /// Heights outside (0, this) are rejected, m.
