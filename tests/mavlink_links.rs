@@ -17,9 +17,13 @@
 //! in its own time: the bridge says the link was lost and Health reads degraded, the
 //! estimator holds, then starts afresh (`filter.reset_gap_s`), commanding resumes.
 
+mod common;
+
 use std::io::{ErrorKind, Read, Write};
 use std::net::{TcpListener, TcpStream};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
+
+use common::Guard;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -37,18 +41,6 @@ const DURATION_S: u64 = 10;
 const PACE: Duration = Duration::from_millis(2);
 /// No test waits longer than this for the other side.
 const PATIENCE: Duration = Duration::from_secs(60);
-
-/// A child killed and reaped on drop.
-struct Guard(Option<Child>);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
 
 fn scratch(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join("updraft-mavlink-tests");

@@ -19,7 +19,9 @@ mod common;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
+
+use common::Guard;
 
 use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::{EnergyRate, Health, NavState, ThermalEstimate, component_code};
@@ -31,18 +33,6 @@ const GAP: (f64, f64) = (18.0, 23.0);
 
 fn script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/mavlink_autopilot.py")
-}
-
-/// A child killed and reaped on drop.
-struct Guard(Option<Child>);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
 }
 
 fn scratch(name: &str) -> PathBuf {

@@ -1,7 +1,7 @@
 //! What the process-level tests share: the real binary, run to completion.
 
 use std::ffi::OsStr;
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 
 /// Runs `updraft ARGS` (no standard input) to completion — the child is always waited
 /// for — and fails the test with its status and stderr unless it succeeded.
@@ -169,5 +169,18 @@ pub fn python_missing(modules: &str) -> Option<String> {
             String::from_utf8_lossy(&o.stderr).trim()
         )),
         Ok(_) => None,
+    }
+}
+
+/// A child killed and reaped on drop (a process the test drives itself).
+#[allow(dead_code)]
+pub struct Guard(pub Option<Child>);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
     }
 }
