@@ -17,7 +17,7 @@
 //! climb rate over the strength, `wind · Δt · ċ / W` (ArduPilot's `wind_drift`), not
 //! the full wind: `ċ` is the aircraft's vertical speed low-passed at a cutoff of
 //! `1 / (3 τ)`, τ = 2π r / V the time of one orbit of ArduPilot's loiter radius
-//! ([`ARDUSOAR_LOITER_RADIUS_M`]).
+//! ([`updraft_interfaces::ardusoar::LOITER_RADIUS_M`]; [`updraft_interfaces::ardusoar::filter_climb`]).
 //!
 //! Trust (for the campaign's wrong-lock statistics): `1 − σ_pos / R` clamped to
 //! [0, 1], σ_pos = √((Pxx + Pyy)/2): the EKF's own belief that the centre lies well
@@ -43,10 +43,6 @@ pub const R0_M: f64 = 80.0;
 pub const R_MIN_M: f64 = 40.0;
 /// The initial centre sits this far ahead of the aircraft, m.
 pub const AHEAD_M: f64 = 5.0;
-
-/// The loiter radius ArduSoar's circling time constant uses, m (ArduPlane's
-/// `WP_LOITER_RAD` default is 60 m; a small glider's 40 m is taken here).
-pub const ARDUSOAR_LOITER_RADIUS_M: f64 = updraft_interfaces::ardusoar::LOITER_RADIUS_M;
 
 /// How the centre moves between updates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,11 +151,12 @@ impl SoaringEkf {
                 }
                 Drift::ClimbScaled { climb_mps } => {
                     let va = energy.airspeed_mps.max(1.0);
-                    let tau = std::f64::consts::TAU * ARDUSOAR_LOITER_RADIUS_M / va;
-                    // First-order low-pass at a cutoff of 1 / (3 τ) Hz.
-                    let rc = 3.0 * tau / std::f64::consts::TAU;
-                    let a = dt / (dt + rc);
-                    *climb_mps += a * (-nav.velocity_ned_mps[2] - *climb_mps);
+                    *climb_mps = updraft_interfaces::ardusoar::filter_climb(
+                        *climb_mps,
+                        -nav.velocity_ned_mps[2],
+                        dt,
+                        va,
+                    );
                     let k = if self.x[0].abs() > 1e-3 {
                         (*climb_mps / self.x[0]).clamp(-1.0, 1.0)
                     } else {

@@ -926,6 +926,16 @@ pub mod ardusoar {
     pub const MIN_THERMAL_S: f64 = 20.0;
     /// `SOAR_MIN_CRSE_S`: no trigger this long after a loiter ended, s.
     pub const MIN_CRUISE_S: f64 = 30.0;
+
+    /// One step of ArduSoar's climb-rate filter (`Variometer`'s climb filter): a
+    /// first-order low-pass of `climb_mps` at a cutoff of 1 / (3 τ) Hz, τ = 2π r / V the
+    /// time of one loiter orbit at airspeed `va_mps`, `dt_s` after the last step.
+    pub fn filter_climb(filtered_mps: f64, climb_mps: f64, dt_s: f64, va_mps: f64) -> f64 {
+        let tau = std::f64::consts::TAU * LOITER_RADIUS_M / va_mps;
+        let rc = 3.0 * tau / std::f64::consts::TAU;
+        let a = dt_s / (dt_s + rc);
+        filtered_mps + a * (climb_mps - filtered_mps)
+    }
 }
 
 /// What the random-passes grid moves with.

@@ -183,9 +183,10 @@ impl Guidance {
                     LiftTrigger::for_scenario(scenario),
                 );
                 if ardusoar_rules {
-                    let orbit_s =
-                        std::f64::consts::TAU * ardusoar::LOITER_RADIUS_M / a.cruise_airspeed_mps;
-                    m.with_ardusoar_rules(ardusoar_thermalling_sink_mps(scenario), orbit_s)
+                    m.with_ardusoar_rules(
+                        ardusoar_thermalling_sink_mps(scenario),
+                        a.cruise_airspeed_mps,
+                    )
                 } else {
                     m
                 }

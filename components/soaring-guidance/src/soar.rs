@@ -122,9 +122,8 @@ pub struct SoarMachine {
 struct ArdusoarRules {
     /// Still-air sink of the thermalling turn, m/s.
     turn_sink_mps: f64,
-    /// Time constant of the smoothed climb rate, s (ArduPilot: a cutoff of 1/(3 τ),
-    /// τ the time of one loiter orbit).
-    climb_rc_s: f64,
+    /// Airspeed of the loiter, m/s (it sets the climb filter's time constant).
+    va_mps: f64,
     /// Height the loiter began at, m.
     start_h_m: Option<f64>,
     /// The smoothed climb rate, m/s, and the last height and time it saw.
@@ -180,11 +179,11 @@ impl SoarMachine {
     }
 
     /// The machine under ArduSoar's rules: a thermalling turn that sinks at
-    /// `turn_sink_mps` (m/s), orbited in `orbit_s` (s).
-    pub fn with_ardusoar_rules(mut self, turn_sink_mps: f64, orbit_s: f64) -> Self {
+    /// `turn_sink_mps` (m/s), flown at `va_mps` (m/s).
+    pub fn with_ardusoar_rules(mut self, turn_sink_mps: f64, va_mps: f64) -> Self {
         self.ardusoar = Some(ArdusoarRules {
             turn_sink_mps,
-            climb_rc_s: 3.0 * orbit_s / std::f64::consts::TAU,
+            va_mps,
             start_h_m: None,
             climb: None,
             cruise_since_ns: None,
@@ -473,7 +472,7 @@ impl SoarMachine {
             Some((c, h0, t0)) => {
                 let dt = t_ns.saturating_sub(t0) as f64 * 1e-9;
                 if dt > 0.0 {
-                    c + dt / (dt + a.climb_rc_s) * ((h_m - h0) / dt - c)
+                    ardusoar::filter_climb(c, (h_m - h0) / dt, dt, a.va_mps)
                 } else {
                     c
                 }
@@ -675,11 +674,13 @@ mod tests {
         SoarMachine::new(&c, 0.8, 0.5, 4000.0, trigger)
     }
 
-    /// ArduSoar's rules with a 0.6 m/s turn sink and a 20 s orbit.
+    /// ArduSoar's rules with a 0.6 m/s turn sink and a 20 s orbit (the 40 m loiter at
+    /// 4π m/s).
     fn ardusoar_machine() -> SoarMachine {
         let c = SoarConfig::default();
         let trigger = LiftTrigger::new(c.trigger_mps + 0.6, c.trigger_s, c.trigger_tau_s);
-        SoarMachine::new(&c, 0.8, 0.5, 4000.0, trigger).with_ardusoar_rules(0.6, 20.0)
+        let va = 2.0 * std::f64::consts::TAU;
+        SoarMachine::new(&c, 0.8, 0.5, 4000.0, trigger).with_ardusoar_rules(0.6, va)
     }
 
     /// Runs `m` from `t0` for `secs` at `pos` with estimate `e`, the height rising at
