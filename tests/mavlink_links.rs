@@ -588,17 +588,7 @@ fn a_wrong_dialect_mavlink_1_foreign_and_corrupt_frames_are_named_and_counted() 
         .lines()
         .find(|l| l.starts_with("mavlink-bridge: ") && l.contains(" frames; refused: "))
         .expect(&stderr);
-    let count = |what: &str| -> u64 {
-        let i = line
-            .find(what)
-            .unwrap_or_else(|| panic!("{what} in {line}"));
-        line[..i]
-            .split_whitespace()
-            .last()
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
+    let count = |what: &str| common::count_before(line, what);
     for what in [
         " bad checksum",
         " unknown id",

@@ -30,15 +30,7 @@ fn autopilot_count(err: &str, what: &str) -> u64 {
         .lines()
         .find_map(|l| l.find(REPORT).map(|i| &l[i..]))
         .unwrap_or_else(|| panic!("no autopilot report in:\n{err}"));
-    let i = line
-        .find(what)
-        .unwrap_or_else(|| panic!("{what} in {line}"));
-    line[..i]
-        .split_whitespace()
-        .last()
-        .unwrap()
-        .parse()
-        .unwrap()
+    common::count_before(line, what)
 }
 
 fn scratch(name: &str) -> std::path::PathBuf {

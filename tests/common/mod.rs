@@ -184,3 +184,16 @@ impl Drop for Guard {
         }
     }
 }
+
+/// The number just before `what` in a report line (`"... 12 frames; refused: 3 ..."`).
+#[allow(dead_code)]
+pub fn count_before(line: &str, what: &str) -> u64 {
+    let i = line
+        .find(what)
+        .unwrap_or_else(|| panic!("{what} in {line}"));
+    line[..i]
+        .split_whitespace()
+        .last()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no count before {what} in {line}"))
+}
