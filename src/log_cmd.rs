@@ -18,7 +18,7 @@ use updraft_flight_recorder::{DecodeError, FlightLog, LogError, Recordable, Stam
 use updraft_interfaces::{
     EnergyRate, NavState, PlantTruth, Scenario, ThermalEstimate, stats, topics,
 };
-use updraft_pipeline::summary::{soaring_summary, summarize_streams};
+use updraft_pipeline::summary::{soaring_summary_streams, summarize_streams};
 
 use crate::{CliResult, Error, out};
 
@@ -667,21 +667,21 @@ impl LogSummary {
     }
 }
 
-/// The soaring loop's figures of a soar-mode log (`None` for any other). They need
-/// the whole flight's truth, estimates and commands at once, so those are read into
-/// memory for a soar-mode log only.
+/// The soaring loop's figures of a soar-mode log (`None` for any other), streamed
+/// from the file (messages that do not decode are skipped here and counted by
+/// [`stream_summary`]).
 pub fn soaring_of(
     log: &FlightLog,
     scenario: &Scenario,
 ) -> Option<updraft_pipeline::SoaringSummary> {
-    if scenario.guidance.mode != updraft_interfaces::GuidanceMode::Soar {
-        return None;
+    fn ok<'a, T: Recordable + 'a>(log: &'a FlightLog) -> impl Iterator<Item = T> + 'a {
+        log.messages::<T>().filter_map(|m| m.ok().map(|s| s.msg))
     }
-    soaring_summary(
+    soaring_summary_streams(
         scenario,
-        &log.read_sorted::<PlantTruth>(),
-        &log.read_sorted::<ThermalEstimate>(),
-        &log.read_sorted::<updraft_interfaces::GuidanceCommand>(),
+        ok::<PlantTruth>(log),
+        ok::<ThermalEstimate>(log),
+        ok::<updraft_interfaces::GuidanceCommand>(log),
     )
 }
 

@@ -233,6 +233,62 @@ impl Percentiles {
     pub fn percentile(&self, p: f64) -> Option<f64> {
         self.percentiles(&[p])[0]
     }
+
+    /// Every finite value pushed, in order, while [`Self::is_exact`]; `None` after.
+    pub fn exact_values(&self) -> Option<&[f64]> {
+        self.hist.is_none().then_some(self.exact.as_slice())
+    }
+}
+
+/// Mean, population standard deviation and nearest-rank percentiles of a stream of
+/// values in bounded memory. While [`Percentiles::is_exact`] (up to
+/// [`Percentiles::EXACT_CAP`] finite values) every figure is exactly that of
+/// [`mean_std`] and [`percentile`] over the values; after, the mean is the running
+/// sum's, σ comes from running sums shifted by the first value (so a large common
+/// offset costs no precision), and the percentiles from the histogram.
+#[derive(Debug, Clone, Default)]
+pub struct StreamStats {
+    values: Percentiles,
+    sum: f64,
+    shift: f64,
+    sum_d: f64,
+    sum_d2: f64,
+}
+
+impl StreamStats {
+    /// Adds a value; a non-finite one is dropped.
+    pub fn push(&mut self, x: f64) {
+        if !x.is_finite() {
+            return;
+        }
+        if self.values.count() == 0 {
+            self.shift = x;
+        }
+        self.values.push(x);
+        self.sum += x;
+        let d = x - self.shift;
+        self.sum_d += d;
+        self.sum_d2 += d * d;
+    }
+
+    /// Mean, population standard deviation and count (as [`mean_std`]).
+    pub fn mean_std(&self) -> (Option<f64>, Option<f64>, u64) {
+        if let Some(v) = self.values.exact_values() {
+            return mean_std(v);
+        }
+        let n = self.values.count() as f64;
+        let var = ((self.sum_d2 - self.sum_d * self.sum_d / n) / n).max(0.0);
+        (
+            finite(self.sum / n),
+            finite(var.sqrt()),
+            self.values.count(),
+        )
+    }
+
+    /// The nearest-rank `p`-th percentile (see [`Percentiles::percentile`]).
+    pub fn percentile(&self, p: f64) -> Option<f64> {
+        self.values.percentile(p)
+    }
 }
 
 /// The histogram bin of a finite `x`: negative magnitudes mirrored below the zero bin
@@ -318,6 +374,36 @@ mod tests {
         let (m, s, n) = mean_std(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0, f64::NAN]);
         assert_eq!((m, s, n), (Some(5.0), Some(2.0), 8));
         assert_eq!(mean_std(&[]), (None, None, 0));
+    }
+
+    #[test]
+    fn stream_stats_equal_the_slice_figures_below_the_cap_and_stay_close_above() {
+        let v: Vec<f64> = (0..5_000)
+            .map(|i| 1e4 + ((i * 7919) % 10_007) as f64 * 0.37)
+            .collect();
+        let mut s = StreamStats::default();
+        for x in &v {
+            s.push(*x);
+        }
+        s.push(f64::INFINITY);
+        assert_eq!(s.mean_std(), mean_std(&v));
+        assert_eq!(s.percentile(95.0), percentile(&v, 95.0));
+        // Past the cap (100 000 values > 2^16): the set repeated 20 times has the set's
+        // mean and σ.
+        let mut big = StreamStats::default();
+        for _ in 0..20 {
+            for x in &v {
+                big.push(*x);
+            }
+        }
+        assert!(!big.values.is_exact());
+        let (m, sd, n) = mean_std(&v);
+        let (bm, bsd, bn) = big.mean_std();
+        assert_eq!(bn, 20 * n);
+        assert!((bm.unwrap() - m.unwrap()).abs() < 1e-9 * m.unwrap());
+        assert!((bsd.unwrap() - sd.unwrap()).abs() < 1e-9 * sd.unwrap());
+        let p = percentile(&v, 95.0).unwrap();
+        assert!((big.percentile(95.0).unwrap() - p).abs() <= Percentiles::RELATIVE_ERROR * p);
     }
 
     #[test]

@@ -32,8 +32,8 @@
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
-use updraft_interfaces::scoring::{centre_error_m, scored_thermal, truth_at};
-use updraft_interfaces::stats::{self, finite};
+use updraft_interfaces::scoring::{centre_error_m, scored_thermal};
+use updraft_interfaces::stats::{self, StreamStats, finite};
 use updraft_interfaces::{
     Drawn, EnergyRate, GuidanceCommand, GuidanceMode, NavState, PlantTruth, Scenario,
     ThermalEstimate, soar_reason, soar_state,
@@ -248,27 +248,136 @@ pub struct SoaringSummary {
 }
 
 /// The soaring figures of a run (`None` unless `guidance.mode = "soar"` and there are
-/// commands). `commands` and `truths` in time order.
+/// commands), from slices in time order: [`soaring_summary_streams`].
 pub fn soaring_summary(
     scenario: &Scenario,
     truths: &[PlantTruth],
     estimates: &[ThermalEstimate],
     commands: &[GuidanceCommand],
 ) -> Option<SoaringSummary> {
-    if scenario.guidance.mode != GuidanceMode::Soar || commands.is_empty() {
+    soaring_summary_streams(
+        scenario,
+        truths.iter().copied(),
+        estimates.iter().copied(),
+        commands.iter().copied(),
+    )
+}
+
+/// The soaring figures from streams of messages, each in time order, in memory that
+/// does not grow with the flight (the latest truth, the open centring stretch, a few
+/// sums; the centring errors' percentiles as [`StreamStats`] keeps them). On equal
+/// times truths come first, then commands, then estimates: a command's height and an
+/// estimate's error are the last truth's at or before its time, and an estimate
+/// belongs to the last command at or before it (estimates before the first command
+/// are not counted).
+pub fn soaring_summary_streams(
+    scenario: &Scenario,
+    truths: impl IntoIterator<Item = PlantTruth>,
+    estimates: impl IntoIterator<Item = ThermalEstimate>,
+    commands: impl IntoIterator<Item = GuidanceCommand>,
+) -> Option<SoaringSummary> {
+    if scenario.guidance.mode != GuidanceMode::Soar {
         return None;
     }
-    let height = |t_ns: u64| truth_at(truths, t_ns).map(|t| -t.position_ned_m[2]);
-    let dt_s = scenario.plant_dt_s();
-    let mut out = SoaringSummary::default();
-    // Centring stretches: (start ns, end ns, encounter index).
-    let mut stretches: Vec<(u64, u64, usize)> = Vec::new();
-    let mut prev: Option<&GuidanceCommand> = None;
-    for c in commands {
-        let t = c.header.sim_time_ns;
-        if c.estimator_silent {
-            out.estimator_silent_s += dt_s;
+    let mut truths = truths.into_iter().peekable();
+    let mut estimates = estimates.into_iter().peekable();
+    let mut commands = commands.into_iter().peekable();
+    let mut acc = SoaringScores::new(scenario);
+    loop {
+        let tt = truths.peek().map(|t| t.header.sim_time_ns);
+        let tc = commands.peek().map(|c| c.header.sim_time_ns);
+        let te = estimates.peek().map(|e| e.header.sim_time_ns);
+        if let Some(t) = tt
+            && tc.is_none_or(|c| t <= c)
+            && te.is_none_or(|e| t <= e)
+        {
+            acc.truth(truths.next().expect("peeked"));
+        } else if tc.is_some_and(|c| te.is_none_or(|e| c <= e)) {
+            acc.command(commands.next().expect("peeked"));
+        } else if te.is_some() {
+            acc.estimate(&estimates.next().expect("peeked"));
+        } else {
+            break;
         }
+    }
+    acc.finish()
+}
+
+/// Whether a soaring state is an encounter's (identify or centre).
+fn engaged(state: u32) -> bool {
+    matches!(state, soar_state::IDENTIFY | soar_state::CENTRE)
+}
+
+/// The open centring stretch: its start, its encounter, the heights at its start and
+/// at its last command.
+struct Stretch {
+    start_ns: u64,
+    encounter: u64,
+    start_h: Option<f64>,
+    end_h: Option<f64>,
+}
+
+/// [`soaring_summary_streams`]'s accumulator.
+struct SoaringScores {
+    lock_trust: f64,
+    dt_s: f64,
+    out: SoaringSummary,
+    commands: u64,
+    latest: Option<PlantTruth>,
+    truths: u64,
+    motor_j: f64,
+    prev: Option<GuidanceCommand>,
+    stretch: Option<Stretch>,
+    /// The last encounter counted centred, climbed and locked.
+    last_centred: Option<u64>,
+    last_climbed: Option<u64>,
+    last_locked: Option<u64>,
+    errs: StreamStats,
+    wrong: u64,
+}
+
+impl SoaringScores {
+    fn new(scenario: &Scenario) -> Self {
+        Self {
+            lock_trust: scenario.filter.lock_trust,
+            dt_s: scenario.plant_dt_s(),
+            out: SoaringSummary::default(),
+            commands: 0,
+            latest: None,
+            truths: 0,
+            motor_j: -0.0,
+            prev: None,
+            stretch: None,
+            last_centred: None,
+            last_climbed: None,
+            last_locked: None,
+            errs: StreamStats::default(),
+            wrong: 0,
+        }
+    }
+
+    fn height(&self) -> Option<f64> {
+        self.latest.map(|t| -t.position_ned_m[2])
+    }
+
+    fn truth(&mut self, t: PlantTruth) {
+        if let Some(prev) = &self.latest {
+            self.motor_j += prev.power_w
+                * (t.header.sim_time_ns.saturating_sub(prev.header.sim_time_ns)) as f64
+                * 1e-9;
+        }
+        self.truths += 1;
+        self.latest = Some(t);
+    }
+
+    fn command(&mut self, c: GuidanceCommand) {
+        self.commands += 1;
+        let h = self.height();
+        let out = &mut self.out;
+        if c.estimator_silent {
+            out.estimator_silent_s += self.dt_s;
+        }
+        let prev = self.prev.as_ref();
         let changed =
             prev.is_none_or(|p| p.state != c.state || p.state_since_ns != c.state_since_ns);
         if changed && prev.is_some() {
@@ -276,108 +385,105 @@ pub fn soaring_summary(
                 .entry(soar_reason::name(c.reason).to_string())
                 .or_default() += 1;
         }
-        let engaged = |st: u32| matches!(st, soar_state::IDENTIFY | soar_state::CENTRE);
         if engaged(c.state) && !prev.is_some_and(|p| engaged(p.state)) {
             out.encounters += 1;
         }
         if c.state == soar_state::CENTRE {
-            out.centring_time_s += dt_s;
-            match stretches.last_mut() {
-                Some(s) if !changed => s.1 = t,
-                _ => stretches.push((t, t, out.encounters as usize)),
+            out.centring_time_s += self.dt_s;
+            match &mut self.stretch {
+                Some(s) if !changed => s.end_h = h,
+                _ => {
+                    self.close_stretch();
+                    self.stretch = Some(Stretch {
+                        start_ns: c.header.sim_time_ns,
+                        encounter: self.out.encounters,
+                        start_h: h,
+                        end_h: h,
+                    });
+                }
             }
+        } else {
+            self.close_stretch();
         }
-        prev = Some(c);
+        self.prev = Some(c);
     }
-    let mut centred = vec![false; out.encounters as usize + 1];
-    let mut climbed = vec![false; out.encounters as usize + 1];
-    for &(a, b, enc) in &stretches {
-        centred[enc] = true;
-        if let (Some(ha), Some(hb)) = (height(a), height(b)) {
+
+    /// Scores the open centring stretch, if any, and closes it.
+    fn close_stretch(&mut self) {
+        let Some(s) = self.stretch.take() else {
+            return;
+        };
+        let out = &mut self.out;
+        if self.last_centred != Some(s.encounter) {
+            self.last_centred = Some(s.encounter);
+            out.encounters_centred += 1;
+        }
+        if let (Some(ha), Some(hb)) = (s.start_h, s.end_h) {
             let gain = hb - ha;
             out.centring_gain_m += gain;
-            if gain >= CLIMB_MIN_M && !climbed[enc] {
-                climbed[enc] = true;
+            if gain >= CLIMB_MIN_M && self.last_climbed != Some(s.encounter) {
+                self.last_climbed = Some(s.encounter);
+                out.thermals_climbed += 1;
                 if out.time_to_first_climb_s.is_none() {
-                    out.time_to_first_climb_s = Some(a as f64 * 1e-9);
+                    out.time_to_first_climb_s = Some(s.start_ns as f64 * 1e-9);
                 }
             }
         }
     }
-    out.encounters_centred = centred.iter().filter(|c| **c).count() as u64;
-    out.thermals_climbed = climbed.iter().filter(|c| **c).count() as u64;
-    out.climbed = out.thermals_climbed > 0;
-    let hours = truths.last().map_or(0.0, |t| t.header.sim_time_s()) / 3600.0;
-    out.thermals_per_hour = (hours > 0.0).then(|| out.thermals_climbed as f64 / hours);
-    out.centring_climb_mps =
-        (out.centring_time_s > 0.0).then(|| out.centring_gain_m / out.centring_time_s);
-    // Estimates: which encounter and state each falls in.
-    let lock = scenario.filter.lock_trust;
-    let mut locked = vec![false; out.encounters as usize + 1];
-    let mut errs = Vec::new();
-    let mut wrong = 0usize;
-    let mut enc = 0usize;
-    let mut ci = 0usize;
-    for e in estimates {
-        let t = e.header.sim_time_ns;
-        while ci + 1 < commands.len() && commands[ci + 1].header.sim_time_ns <= t {
-            ci += 1;
-            let engaged = |st: u32| matches!(st, soar_state::IDENTIFY | soar_state::CENTRE);
-            if engaged(commands[ci].state) && !engaged(commands[ci - 1].state) {
-                enc += 1;
-            }
-        }
-        let c = &commands[ci];
-        if !matches!(c.state, soar_state::IDENTIFY | soar_state::CENTRE) {
-            continue;
-        }
-        let Some(tr) = truth_at(truths, t) else {
-            continue;
+
+    fn estimate(&mut self, e: &ThermalEstimate) {
+        let Some(c) = &self.prev else {
+            return;
         };
-        let Some(th) = scored_thermal(e, tr) else {
-            continue;
+        if !engaged(c.state) {
+            return;
+        }
+        let Some(th) = self.latest.as_ref().and_then(|tr| scored_thermal(e, tr)) else {
+            return;
         };
         let err = centre_error_m(e, th);
         if !err.is_finite() {
-            continue;
+            return;
         }
-        if e.trust >= lock && err < LOCK_RADIUS_M {
-            let last = locked.len() - 1;
-            locked[enc.min(last)] = true;
+        let encounter = self.out.encounters;
+        if e.trust >= self.lock_trust && err < LOCK_RADIUS_M && self.last_locked != Some(encounter)
+        {
+            self.last_locked = Some(encounter);
+            self.out.encounters_locked += 1;
         }
         if c.state == soar_state::CENTRE {
-            errs.push(err);
+            self.errs.push(err);
             if err > th.r2_m {
-                wrong += 1;
+                self.wrong += 1;
             }
         }
     }
-    out.encounters_locked = locked.iter().filter(|l| **l).count() as u64;
-    out.centring_err_m = stats(&errs);
-    out.wrong_lock_rate = (!errs.is_empty()).then(|| wrong as f64 / errs.len() as f64);
-    out.motor_energy_j = finite(
-        truths
-            .windows(2)
-            .map(|w| {
-                w[0].power_w
-                    * (w[1]
-                        .header
-                        .sim_time_ns
-                        .saturating_sub(w[0].header.sim_time_ns)) as f64
-                    * 1e-9
-            })
-            .sum(),
-    )
-    .filter(|_| truths.len() > 1);
-    Some(out)
+
+    fn finish(mut self) -> Option<SoaringSummary> {
+        if self.commands == 0 {
+            return None;
+        }
+        self.close_stretch();
+        let mut out = self.out;
+        out.climbed = out.thermals_climbed > 0;
+        let hours = self.latest.map_or(0.0, |t| t.header.sim_time_s()) / 3600.0;
+        out.thermals_per_hour = (hours > 0.0).then(|| out.thermals_climbed as f64 / hours);
+        out.centring_climb_mps =
+            (out.centring_time_s > 0.0).then(|| out.centring_gain_m / out.centring_time_s);
+        out.centring_err_m = stats(&self.errs);
+        let n = self.errs.mean_std().2;
+        out.wrong_lock_rate = (n > 0).then(|| self.wrong as f64 / n as f64);
+        out.motor_energy_j = finite(self.motor_j).filter(|_| self.truths > 1);
+        Some(out)
+    }
 }
 
-fn stats(values: &[f64]) -> Stats {
-    let (mean, std, count) = stats::mean_std(values);
+fn stats(values: &StreamStats) -> Stats {
+    let (mean, std, count) = values.mean_std();
     Stats {
         mean,
         std,
-        p95: stats::percentile(values, 95.0),
+        p95: values.percentile(95.0),
         count,
     }
 }
@@ -403,6 +509,196 @@ struct Scored {
     r2_true_m: f64,
 }
 
+/// Sums of the localization errors of estimates (a mean in push order).
+#[derive(Default)]
+struct MeanErr {
+    n: u64,
+    sum: f64,
+}
+
+impl MeanErr {
+    fn push(&mut self, x: f64) {
+        // -0.0 + x = x: the first value as `Iterator::sum` would give it.
+        self.sum = if self.n == 0 { x } else { self.sum + x };
+        self.n += 1;
+    }
+    fn mean(&self) -> Option<f64> {
+        (self.n > 0).then(|| self.sum / self.n as f64)
+    }
+}
+
+/// The steady-state window's figures, accumulated estimate by estimate.
+#[derive(Default)]
+struct Window {
+    loc: StreamStats,
+    strength_w: StreamStats,
+    strength_mps: StreamStats,
+    /// Signed strength errors, for the bias.
+    signed_w: MeanErr,
+    inside: u64,
+    high_trust: u64,
+    wrong_locks: u64,
+}
+
+impl Window {
+    fn locked_fraction(&self) -> Option<f64> {
+        (self.signed_w.n > 0).then(|| self.inside as f64 / self.signed_w.n as f64)
+    }
+    fn bias(&self) -> Option<f64> {
+        self.signed_w.mean()
+    }
+}
+
+/// The lock time ([`LOCK_FRACTION`] = `LOCK_NUM / LOCK_DEN`), in one pass. With `I`
+/// the estimates inside [`LOCK_RADIUS_M`] and `N` all scored ones, estimate `i` starts
+/// a lock when it is inside and `DEN (I − I_before(i)) ≥ NUM (N − i)`, i.e. when
+/// `g(i) = DEN I_before(i) − NUM i ≤ DEN I − NUM N`: the bound is known only at the
+/// end, but the earliest `i` under it is always a new low of `g` among the inside
+/// estimates, so only those lows are kept (few when the run locks).
+struct LockTime {
+    /// Estimates scored, and of them inside.
+    n: i64,
+    inside: i64,
+    /// The new lows of `g` among inside estimates: (`g`, sim time s), `g` falling.
+    lows: Vec<(i64, f64)>,
+}
+
+/// [`LOCK_FRACTION`] as a ratio, for exact integer comparisons.
+const LOCK_NUM: i64 = 9;
+const LOCK_DEN: i64 = 10;
+const _: () = assert!(LOCK_FRACTION == LOCK_NUM as f64 / LOCK_DEN as f64);
+/// Lows kept before every second one is dropped (16 B each): past it (a flight with
+/// more than this many new lows, i.e. one that hardly ever locks) the lock time may
+/// come one dropped low late.
+const LOCK_LOWS_CAP: usize = 1 << 16;
+
+impl LockTime {
+    fn push(&mut self, t_s: f64, inside: bool) {
+        if inside {
+            let g = LOCK_DEN * self.inside - LOCK_NUM * self.n;
+            if self.lows.last().is_none_or(|(low, _)| g < *low) {
+                if self.lows.len() == LOCK_LOWS_CAP {
+                    let mut k = 0;
+                    self.lows.retain(|_| {
+                        k += 1;
+                        k % 2 == 1
+                    });
+                }
+                self.lows.push((g, t_s));
+            }
+            self.inside += 1;
+        }
+        self.n += 1;
+    }
+
+    fn time_s(&self, end_s: f64) -> Option<f64> {
+        let bound = LOCK_DEN * self.inside - LOCK_NUM * self.n;
+        let (_, t) = self.lows.iter().find(|(g, _)| *g <= bound)?;
+        (end_s - t >= LOCK_MIN_SPAN_S).then_some(*t)
+    }
+}
+
+/// The scored estimates' figures, accumulated in O(1) memory per estimate (the
+/// percentiles are exact up to [`stats::Percentiles::EXACT_CAP`] values, then within
+/// [`stats::Percentiles::RELATIVE_ERROR`]; see [`LockTime`] for the lock time).
+struct Scores {
+    steady_start_s: f64,
+    lock_trust: f64,
+    window: Window,
+    lock: LockTime,
+    high: MeanErr,
+    low: MeanErr,
+    fault: FaultScores,
+}
+
+/// From `faults.start_s` on (see [`FaultSummary`]).
+#[derive(Default)]
+struct FaultScores {
+    start_s: f64,
+    end_s: f64,
+    wrong_trusted: u64,
+    wrong_locks: u64,
+    max_trusted_err_m: Option<f64>,
+    relock_t_s: Option<f64>,
+    after: u64,
+    inside_after: u64,
+}
+
+impl Scores {
+    fn new(scenario: &Scenario) -> Self {
+        Self {
+            steady_start_s: scenario.steady_state_start_s,
+            lock_trust: scenario.filter.lock_trust,
+            window: Window::default(),
+            lock: LockTime {
+                n: 0,
+                inside: 0,
+                lows: Vec::new(),
+            },
+            high: MeanErr::default(),
+            low: MeanErr::default(),
+            fault: FaultScores {
+                start_s: scenario.faults.start_s,
+                end_s: scenario.faults.first_end_s(),
+                ..Default::default()
+            },
+        }
+    }
+
+    fn count(&self) -> u64 {
+        self.lock.n as u64
+    }
+
+    fn push(&mut self, s: &Scored) {
+        let inside = s.loc_m < LOCK_RADIUS_M;
+        let trusted = s.trust >= self.lock_trust;
+        if s.t_s >= self.steady_start_s {
+            let w = &mut self.window;
+            w.loc.push(s.loc_m);
+            w.strength_w.push(s.strength_w.abs());
+            w.strength_mps.push(s.strength_mps.abs());
+            w.signed_w.push(s.strength_w);
+            w.inside += inside as u64;
+            w.high_trust += trusted as u64;
+            w.wrong_locks += (trusted && s.loc_m > s.r2_true_m) as u64;
+        }
+        self.lock.push(s.t_s, inside);
+        if trusted {
+            self.high.push(s.loc_m);
+        } else {
+            self.low.push(s.loc_m);
+        }
+        let f = &mut self.fault;
+        if s.t_s >= f.start_s && trusted {
+            f.wrong_trusted += !inside as u64;
+            f.wrong_locks += (s.loc_m > s.r2_true_m) as u64;
+            f.max_trusted_err_m = Some(f.max_trusted_err_m.map_or(s.loc_m, |m| m.max(s.loc_m)));
+        }
+        if s.t_s >= f.end_s {
+            f.after += 1;
+            f.inside_after += inside as u64;
+            if trusted && inside && f.relock_t_s.is_none() {
+                f.relock_t_s = Some(s.t_s);
+            }
+        }
+    }
+
+    /// The estimate-based figures of [`FaultSummary`] (its counts left 0 for the
+    /// caller); `None` without `[faults]`.
+    fn fault_figures(&self, scenario: &Scenario) -> Option<FaultSummary> {
+        let f = &self.fault;
+        scenario.faults.enabled().then(|| FaultSummary {
+            kind: scenario.faults.kind.name().to_string(),
+            wrong_trusted: f.wrong_trusted,
+            wrong_locks: f.wrong_locks,
+            max_trusted_err_m: f.max_trusted_err_m,
+            relock_s: f.relock_t_s.map(|t| t - f.end_s),
+            locked_fraction_after: (f.after > 0).then(|| f.inside_after as f64 / f.after as f64),
+            ..Default::default()
+        })
+    }
+}
+
 /// Computes the summary from message slices (each in time order).
 pub fn summarize(
     scenario: &Scenario,
@@ -422,10 +718,9 @@ pub fn summarize(
 
 /// The summary from streams of messages, each in time order (estimates by their sim
 /// time, energy rates by their source time): the one implementation behind
-/// [`summarize`]. It holds the latest truth, a few scalars per estimate (48 B: the
-/// percentiles and the lock time are exact) and running sums of the energy rates'
-/// residuals, never the messages: a log file is summarised in memory that does not
-/// grow with the flight's truth, sensor or energy-rate data.
+/// [`summarize`]. It holds the latest truth and running figures ([`Scores`]), never
+/// the messages: a log file is summarised in memory that does not grow with the
+/// flight.
 /// `nav_count` is only counted.
 pub fn summarize_streams(
     scenario: &Scenario,
@@ -442,7 +737,7 @@ pub fn summarize_streams(
     let mut latest: Option<PlantTruth> = None;
     let mut prop = 0.0;
     let (mut n_truths, mut n_estimates, mut n_energy) = (0u64, 0u64, 0u64);
-    let mut scored = Vec::new();
+    let mut scores = Scores::new(scenario);
     // O(1): the residual of every energy rate (50 Hz) is summed, not kept.
     let mut residuals = stats::MeanStdRms::default();
     loop {
@@ -489,7 +784,7 @@ pub fn summarize_streams(
                 r2_true_m: th.r2_m,
             };
             if s.loc_m.is_finite() && s.strength_w.is_finite() && s.strength_mps.is_finite() {
-                scored.push(s);
+                scores.push(&s);
             }
             continue;
         }
@@ -508,42 +803,10 @@ pub fn summarize_streams(
     }
     let mass = mass.unwrap_or(scenario.aircraft.mass_kg);
 
-    let window: Vec<&Scored> = scored
-        .iter()
-        .filter(|s| s.t_s >= scenario.steady_state_start_s)
-        .collect();
-    let loc: Vec<f64> = window.iter().map(|s| s.loc_m).collect();
-    let sw: Vec<f64> = window.iter().map(|s| s.strength_w.abs()).collect();
-    let sm: Vec<f64> = window.iter().map(|s| s.strength_mps.abs()).collect();
-    let bias = (!window.is_empty())
-        .then(|| window.iter().map(|s| s.strength_w).sum::<f64>() / window.len() as f64);
-    let locked_fraction = (!window.is_empty()).then(|| {
-        window.iter().filter(|s| s.loc_m < LOCK_RADIUS_M).count() as f64 / window.len() as f64
-    });
-
     let end_s = latest.map(|t| t.header.sim_time_s()).unwrap_or(0.0);
-    // Lock time: suffix counts of "inside" estimates.
-    let mut lock_time_s = None;
-    let mut inside_after = 0usize;
-    for (i, s) in scored.iter().enumerate().rev() {
-        if s.loc_m < LOCK_RADIUS_M {
-            inside_after += 1;
-        }
-        let total = scored.len() - i;
-        if s.loc_m < LOCK_RADIUS_M
-            && inside_after as f64 >= LOCK_FRACTION * total as f64
-            && end_s - s.t_s >= LOCK_MIN_SPAN_S
-        {
-            lock_time_s = Some(s.t_s);
-        }
-    }
-
     let threshold = scenario.filter.lock_trust;
-    let (hi, lo): (Vec<&Scored>, Vec<&Scored>) = scored.iter().partition(|s| s.trust >= threshold);
-    let mean_err = |v: &[&Scored]| {
-        (!v.is_empty()).then(|| v.iter().map(|s| s.loc_m).sum::<f64>() / v.len() as f64)
-    };
-
+    let faults = scores.fault_figures(scenario);
+    let w = &scores.window;
     let climb = match (first, latest) {
         (Some(a), Some(b)) => {
             let de = b.total_energy_j - a.total_energy_j;
@@ -566,25 +829,22 @@ pub fn summarize_streams(
         end_reason: None,
         steady_state_start_s: scenario.steady_state_start_s,
         estimates: n_estimates,
-        lock_time_s,
-        locked: locked_fraction.map(|f| f >= LOCK_FRACTION),
-        locked_fraction,
-        loc_err_m: stats(&loc),
-        strength_err_w: stats(&sw),
-        strength_err_mps: stats(&sm),
-        strength_bias_w: bias.and_then(finite),
+        lock_time_s: scores.lock.time_s(end_s),
+        locked: w.locked_fraction().map(|f| f >= LOCK_FRACTION),
+        locked_fraction: w.locked_fraction(),
+        loc_err_m: stats(&w.loc),
+        strength_err_w: stats(&w.strength_w),
+        strength_err_mps: stats(&w.strength_mps),
+        strength_bias_w: w.bias().and_then(finite),
         energy_residual_w: residual(&residuals),
         trust: TrustCalibration {
             threshold,
-            high_trust_err_m: mean_err(&hi),
-            low_trust_err_m: mean_err(&lo),
-            high_trust_fraction: (!scored.is_empty())
-                .then(|| hi.len() as f64 / scored.len() as f64),
-            window_high_trust: window.iter().filter(|s| s.trust >= threshold).count() as u64,
-            window_wrong_locks: window
-                .iter()
-                .filter(|s| s.trust >= threshold && s.loc_m > s.r2_true_m)
-                .count() as u64,
+            high_trust_err_m: scores.high.mean(),
+            low_trust_err_m: scores.low.mean(),
+            high_trust_fraction: (scores.count() > 0)
+                .then(|| scores.high.n as f64 / scores.count() as f64),
+            window_high_trust: w.high_trust,
+            window_wrong_locks: w.wrong_locks,
         },
         climb,
         messages: Messages {
@@ -594,37 +854,8 @@ pub fn summarize_streams(
         },
         drawn: scenario.thermal_field.drawn.clone(),
         soaring: None,
-        faults: fault_figures(scenario, &scored),
+        faults,
     }
-}
-
-/// The estimate-based figures of [`FaultSummary`] (its counts left 0 for the caller).
-fn fault_figures(scenario: &Scenario, scored: &[Scored]) -> Option<FaultSummary> {
-    let f = &scenario.faults;
-    if !f.enabled() {
-        return None;
-    }
-    let lock = scenario.filter.lock_trust;
-    let trusted: Vec<&Scored> = scored
-        .iter()
-        .filter(|s| s.t_s >= f.start_s && s.trust >= lock)
-        .collect();
-    let end = f.first_end_s();
-    let after: Vec<&Scored> = scored.iter().filter(|s| s.t_s >= end).collect();
-    Some(FaultSummary {
-        kind: f.kind.name().to_string(),
-        wrong_trusted: trusted.iter().filter(|s| s.loc_m > LOCK_RADIUS_M).count() as u64,
-        wrong_locks: trusted.iter().filter(|s| s.loc_m > s.r2_true_m).count() as u64,
-        max_trusted_err_m: trusted.iter().map(|s| s.loc_m).reduce(f64::max),
-        relock_s: after
-            .iter()
-            .find(|s| s.trust >= lock && s.loc_m < LOCK_RADIUS_M)
-            .map(|s| s.t_s - end),
-        locked_fraction_after: (!after.is_empty()).then(|| {
-            after.iter().filter(|s| s.loc_m < LOCK_RADIUS_M).count() as f64 / after.len() as f64
-        }),
-        ..Default::default()
-    })
 }
 
 struct Opt(Option<f64>, usize, &'static str);

@@ -510,6 +510,35 @@ impl FlightLog {
         v
     }
 
+    /// At most `cap` messages of `T`'s topic that decode, spread evenly over the file
+    /// (every k-th, k doubling whenever `cap` would be passed), in header sim-time
+    /// order: what a figure needs, in memory bounded by `cap` however long the flight.
+    pub fn read_decimated<T: Recordable>(&self, cap: usize) -> Vec<T> {
+        let cap = cap.max(2);
+        let mut kept = Vec::new();
+        let mut stride = 1usize;
+        for (i, m) in self.messages::<T>().filter_map(Result::ok).enumerate() {
+            if i % stride != 0 {
+                continue;
+            }
+            if kept.len() == cap {
+                // Keep every other one (indices 0, 2·stride, …) and halve the rate.
+                let mut k = 0;
+                kept.retain(|_| {
+                    k += 1;
+                    k % 2 == 1
+                });
+                stride *= 2;
+                if i % stride != 0 {
+                    continue;
+                }
+            }
+            kept.push(m.msg);
+        }
+        kept.sort_by_key(|m| m.header().sim_time_ns);
+        kept
+    }
+
     /// How many messages of `T`'s topic do not decode (or are implausible), and the
     /// first error; the messages are not kept.
     pub fn read_errors<T: Recordable>(&self) -> (u64, Option<DecodeError>) {

@@ -96,6 +96,30 @@ fn recording_is_deterministic() {
 }
 
 #[test]
+fn decimated_reads_are_bounded_evenly_spread_and_whole_below_the_cap() {
+    // 20 s at 50 Hz: 1 000 truths.
+    let log = FlightLog::from_bytes(&synthetic_run(20.0, 5).to_mcap_bytes()).unwrap();
+    let all = log.read_sorted::<PlantTruth>();
+    assert_eq!(all.len(), 1000);
+    assert_eq!(log.read_decimated::<PlantTruth>(1000), all);
+    for cap in [7, 100, 999] {
+        let d = log.read_decimated::<PlantTruth>(cap);
+        assert!(
+            d.len() <= cap && d.len() > cap / 2,
+            "cap {cap}: {} kept",
+            d.len()
+        );
+        // Every k-th message from the first (k a power of two): equal spacing.
+        let k = all.iter().position(|m| *m == d[1]).unwrap();
+        assert!(k.is_power_of_two(), "cap {cap}: stride {k}");
+        assert_eq!(d.len(), all.len().div_ceil(k), "cap {cap}");
+        for (i, m) in d.iter().enumerate() {
+            assert_eq!(*m, all[i * k], "cap {cap}, kept #{i}");
+        }
+    }
+}
+
+#[test]
 fn gaps_duplicates_and_non_finite_values_are_counted_in_the_file() {
     let mut w = FlightLogWriter::new(Cursor::new(Vec::new()), &meta()).unwrap();
     let mut nav = NavState::default();

@@ -31,6 +31,12 @@ pub fn target_thermal(t: &PlantTruth) -> Option<&ThermalTruth> {
     t.thermals.get((t.nearest_thermal as usize).min(n - 1))
 }
 
+/// Messages of a topic kept for the figures (evenly decimated beyond: a 600 s flight
+/// at 50 Hz is kept whole, and memory stays bounded however long the flight).
+pub const MAX_POINTS: usize = 32_768;
+/// Particle clouds kept for the map's snapshots.
+pub const MAX_CLOUDS: usize = 256;
+
 /// What the figures are drawn from.
 #[derive(Debug, Clone, Default)]
 pub struct FlightData {
@@ -45,8 +51,8 @@ pub struct FlightData {
 }
 
 impl FlightData {
-    /// Everything the figures need from the log (messages that do not decode are
-    /// skipped; the reader's warnings say why).
+    /// Everything the figures need from the log, at most [`MAX_POINTS`] messages of a
+    /// topic (messages that do not decode are skipped; the reader's warnings say why).
     pub fn from_log(log: &FlightLog) -> Self {
         let scenario = log.scenario().ok();
         let title = match &scenario {
@@ -62,12 +68,12 @@ impl FlightData {
         Self {
             title,
             steady_state_start_s: scenario.map(|s| s.steady_state_start_s),
-            truths: log.read_sorted::<PlantTruth>(),
-            navs: log.read_sorted::<NavState>(),
-            energies: log.read_sorted::<EnergyRate>(),
-            estimates: log.read_sorted::<ThermalEstimate>(),
-            clouds: log.read_sorted::<ParticleCloud>(),
-            commands: log.read_sorted::<GuidanceCommand>(),
+            truths: log.read_decimated::<PlantTruth>(MAX_POINTS),
+            navs: log.read_decimated::<NavState>(MAX_POINTS),
+            energies: log.read_decimated::<EnergyRate>(MAX_POINTS),
+            estimates: log.read_decimated::<ThermalEstimate>(MAX_POINTS),
+            clouds: log.read_decimated::<ParticleCloud>(MAX_CLOUDS),
+            commands: log.read_decimated::<GuidanceCommand>(MAX_POINTS),
         }
     }
 
