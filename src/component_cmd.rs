@@ -26,6 +26,8 @@ Exit status:
   2    invalid arguments (the usage error is printed)
   3    stopped early: `updraft run` asked it to stop, or the process that started
        it went away
+  75   crashed on purpose (thermal-estimator under faults.kind = restart):
+       `updraft run` starts a new one
   130  stopped by SIGINT (128 + 2)
   143  stopped by SIGTERM (128 + 15)";
 
@@ -63,6 +65,11 @@ pub struct ComponentArgs {
     /// clock; `updraft run --mavlink-loopback`).
     #[arg(long)]
     pub mavlink_loopback: bool,
+    /// thermal-estimator: this process replaces the one that crashed (exit status 75)
+    /// for the N-th time under `faults.kind = "restart"`; it handles the ticks after
+    /// that crash's fault window (`updraft run` passes it).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub restarted: u64,
 }
 
 /// Runs the component; its exit status is one of [`EXIT_STATUS_HELP`].
@@ -80,6 +87,7 @@ pub fn run(args: ComponentArgs) -> CliResult<ExitCode> {
         cloud_particles: args.cloud_particles,
         mavlink: args.mavlink.options(args.mavlink_loopback),
         replay: args.replay,
+        restarted: args.restarted,
     };
     Ok(match process::run(name, &cfg)? {
         Ending::Completed => ExitCode::SUCCESS,

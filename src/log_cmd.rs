@@ -329,6 +329,12 @@ pub fn info_text(log: &FlightLog, file: &Path, full_scenario: bool) -> String {
                         c.lost, c.duplicates, c.reordered, c.rejected
                     ));
                 }
+                if c.restarts > 0 {
+                    line(format!(
+                        "  {topic:<18} {} publisher restart(s): its numbering began again at 0",
+                        c.restarts
+                    ));
+                }
             }
         }
         Err(e) => {

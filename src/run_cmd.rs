@@ -21,6 +21,7 @@ use crate::progress::Progress;
 use crate::scenario_args::ScenarioArgs;
 use crate::{CliResult, out};
 use updraft_flight_recorder::FlightLog;
+use updraft_interfaces::faults::EXIT_INJECTED_CRASH;
 use updraft_interfaces::scoring::localization_error_m;
 use updraft_interfaces::stats::Percentiles;
 use updraft_interfaces::{PlantTruth, Scenario, ThermalEstimate, Topic, ack_flags};
@@ -155,6 +156,14 @@ impl Children {
         out
     }
 
+    /// Puts `child`, a new process of `id`, in the place of the one that exited.
+    fn replace(&mut self, id: ComponentId, child: Child) {
+        if let Some(p) = self.procs.iter_mut().find(|p| p.0 == id) {
+            p.1 = child;
+            p.2 = None;
+        }
+    }
+
     fn kill_all(&mut self) {
         for (_, child, status) in &mut self.procs {
             if status.is_none() {
@@ -256,7 +265,7 @@ impl Observer {
                             (k, ack.wall_time_ns);
                     }
                 }
-                c if realtime && ack.flags & ack_flags::FINAL == 0 => {
+                c if realtime && ack.flags == 0 => {
                     let k = ack.header.tick;
                     if let Some(&(tick, p)) =
                         f.plant_wall_ns.get((k % PLANT_WALL_TICKS as u64) as usize)
@@ -296,11 +305,14 @@ impl Observer {
     }
 }
 
+/// Starts component `id`; `restarted` > 0: the thermal-estimator that replaces the
+/// one that crashed for the `restarted`-th time (`faults.kind = "restart"`).
 fn spawn(
     id: ComponentId,
     args: &RunArgs,
     scenario_file: &std::path::Path,
     loopback_port: Option<u16>,
+    restarted: u64,
 ) -> CliResult<Child> {
     let exe = std::env::current_exe()?;
     let mut cmd = Command::new(exe);
@@ -330,6 +342,9 @@ fn spawn(
                 args.cloud_hz
             };
             cmd.arg("--cloud-hz").arg(hz.to_string());
+            if restarted > 0 {
+                cmd.arg("--restarted").arg(restarted.to_string());
+            }
         }
         ComponentId::MavlinkBridge => {
             match (&args.mavlink.mavlink, loopback_port) {
@@ -492,10 +507,12 @@ fn supervise(
         None
     };
     for id in processes.iter().copied() {
-        let child = spawn(id, args, scenario_file, loopback_port)?;
+        let child = spawn(id, args, scenario_file, loopback_port, 0)?;
         eprintln!("updraft run: started {id} (pid {})", child.id());
         children.procs.push((id, child, None));
     }
+    let crashes = updraft_interfaces::RestartPlan::of(scenario).map_or(0, |p| p.crashes());
+    let mut restarts = 0u64;
     let total_ticks = replay_ticks.unwrap_or(scenario.total_ticks() + 1);
     let mut progress = Progress::new(total_ticks);
     let mut figures = Figures::default();
@@ -516,6 +533,26 @@ fn supervise(
                 .unwrap_or(0.0);
         }
         for (id, status) in children.poll() {
+            // The injected crash of `faults.kind = "restart"`: a new process.
+            if id == ComponentId::ThermalEstimator
+                && status.code() == Some(EXIT_INJECTED_CRASH)
+                && stopping_since.is_none()
+                && restarts < crashes
+            {
+                restarts += 1;
+                match spawn(id, args, scenario_file, loopback_port, restarts) {
+                    Ok(child) => {
+                        eprintln!(
+                            "updraft run: {id} crashed (fault injected, {restarts} of \
+                             {crashes}); restarted it (pid {})",
+                            child.id()
+                        );
+                        children.replace(id, child);
+                        continue;
+                    }
+                    Err(e) => failures.push(format!("cannot restart {id}: {e}")),
+                }
+            }
             let expected = status.success() && figures.end_reason.is_some();
             if !expected && stopping_since.is_none() {
                 failures.push(format!("{id} failed: {}", describe(&status)));

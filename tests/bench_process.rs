@@ -196,7 +196,7 @@ fn strip<T: serde::Serialize>(msgs: &[T]) -> Vec<serde_json::Value> {
 }
 
 /// Checks the file: complete, every topic present with messages, sequence numbers
-/// contiguous from 0 per publisher, no loss recorded.
+/// contiguous from 0 per publisher (and process of it), no loss recorded.
 fn check_complete_and_gapless(log: &FlightLog) {
     assert!(log.is_complete(), "file not finished: {:?}", log.warnings());
     for topic in topics::ALL_TOPICS {
@@ -212,8 +212,12 @@ fn check_complete_and_gapless(log: &FlightLog) {
         }
     }
     for ((topic, key), s) in &seqs {
-        let expect: Vec<u64> = (0..s.len() as u64).collect();
-        assert_eq!(s, &expect, "sequence gap on {topic} (publisher {key})");
+        // A restarted process numbers from 0 again: contiguous within each epoch.
+        for epoch in s.split(|q| *q == 0).skip(1) {
+            let expect: Vec<u64> = (1..=epoch.len() as u64).collect();
+            assert_eq!(epoch, &expect, "sequence gap on {topic} (publisher {key})");
+        }
+        assert_eq!(s[0], 0, "{topic} (publisher {key}) starts at 0");
     }
     // Health comes from every component.
     let health_publishers = seqs.keys().filter(|(t, _)| t == topics::HEALTH).count();
@@ -315,6 +319,53 @@ fn lockstep_run_matches_in_the_soaring_loop() {
             .iter()
             .any(|c| c.state == updraft_interfaces::soar_state::CENTRE)
     );
+}
+
+#[test]
+fn lockstep_run_matches_across_an_estimator_crash_and_restart() {
+    // The estimator process exits at 10 s and at 22 s (each window 2 s); updraft run
+    // starts a new one each time, which takes up after the window as the pipeline's
+    // core does: the same messages, the numbering of the new process's from 0.
+    let mut s = short_scenario(30.0);
+    s.faults.kind = updraft_interfaces::FaultKind::Restart;
+    s.faults.start_s = 10.0;
+    s.faults.duration_s = 2.0;
+    s.faults.period_s = 12.0;
+    let (run, out) = Run::start(&s, "match-restart", &[]);
+    let (status, _, stderr) = run.finish();
+    assert!(status.success(), "{stderr}");
+    let started: Vec<&str> = stderr
+        .lines()
+        .filter(|l| {
+            l.starts_with("updraft run: started thermal-estimator")
+                || l.contains("thermal-estimator crashed (fault injected")
+        })
+        .collect();
+    assert_eq!(started.len(), 3, "one start, two restarts: {stderr}");
+    let pids: std::collections::BTreeSet<&str> = started
+        .iter()
+        .map(|l| l.rsplit("(pid ").next().unwrap())
+        .collect();
+    assert_eq!(pids.len(), 3, "three processes: {started:?}");
+    let log = FlightLog::open(&out).unwrap();
+    check_complete_and_gapless(&log);
+    let losses = log.losses().unwrap();
+    assert_eq!(losses.per_topic[topics::THERMAL_ESTIMATE].restarts, 2);
+    let rec = updraft_pipeline::run(&s).unwrap();
+    let estimates = payloads(&log, topics::THERMAL_ESTIMATE);
+    assert_eq!(estimates, strip(&rec.estimates));
+    assert_eq!(
+        payloads(&log, topics::GUIDANCE_COMMAND),
+        strip(&rec.commands)
+    );
+    // Nothing from the down windows [10, 12) and [22, 24) s.
+    let t = |v: &serde_json::Value| v["header"]["sim_time_ns"].as_u64().unwrap() as f64 * 1e-9;
+    assert!(
+        estimates
+            .iter()
+            .all(|e| !(10.0..12.0).contains(&t(e)) && !(22.0..24.0).contains(&t(e)))
+    );
+    assert!(estimates.iter().any(|e| t(e) >= 24.0));
 }
 
 #[test]

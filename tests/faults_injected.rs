@@ -186,6 +186,91 @@ fn a_restarted_estimator_reconverges() {
         stderr.contains("thermal-estimator: ") && stderr.contains("1 restarts"),
         "{stderr}"
     );
+    // A real restart: the process exited at the window's first tick and a new one
+    // took up after it.
+    assert!(
+        stderr.contains("thermal-estimator: fault injected: crashing at tick 3000 (60.00 s)"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("thermal-estimator crashed (fault injected, 1 of 1); restarted it"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("restarted after crash 1: handling the ticks from 3250"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_realtime_estimator_crash_is_restarted_and_publishes_again() {
+    let sc = scenario("restart-rt", "kind = \"restart\"\nduration_s = 1.0\n");
+    let text = std::fs::read_to_string(&sc)
+        .unwrap()
+        .replace(
+            "duration_s = 120\nsteady_state_start_s = 30",
+            "duration_s = 6\nsteady_state_start_s = 1",
+        )
+        .replace("start_s = 60", "start_s = 2");
+    std::fs::write(&sc, text).unwrap();
+    let out = scratch("restart-rt.mcap");
+    let run = updraft(&[
+        "run",
+        "--scenario",
+        sc.to_str().unwrap(),
+        "--clock",
+        "realtime",
+        "--bus",
+        &bus("restart-rt"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("restarted it (pid "), "{stderr}");
+    let log = FlightLog::open(&out).unwrap();
+    let losses = log.losses().unwrap();
+    assert_eq!(losses.total().lost, 0);
+    assert_eq!(losses.per_topic[topics::THERMAL_ESTIMATE].restarts, 1);
+    // 5 Hz: 10 estimates before the crash at 2 s, none in [2, 3) s, the new process's
+    // from 3 s on (it takes up at the first tick it sees whole).
+    let times: Vec<f64> = log
+        .read_sorted::<updraft_interfaces::ThermalEstimate>()
+        .iter()
+        .map(|e| e.header.sim_time_ns as f64 * 1e-9)
+        .collect();
+    assert!(times.iter().all(|t| !(2.0..3.0).contains(t)), "{times:?}");
+    let after = times.iter().filter(|t| **t >= 3.0).count();
+    assert!(
+        (10..=16).contains(&after),
+        "{after} estimates after the restart"
+    );
+}
+
+#[test]
+fn a_restarted_process_outside_a_restart_run_is_refused() {
+    let sc = scenario("restarted-bad", "kind = \"nan\"\n");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_updraft"))
+        .args([
+            "component",
+            "thermal-estimator",
+            "--bus",
+            &bus("restarted-bad"),
+        ])
+        .arg("--scenario")
+        .arg(&sc)
+        .args(["--restarted", "1"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("updraft runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(
+            "--restarted 1: only the thermal-estimator of a run with faults.kind = \"restart\""
+        ),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -18,7 +18,7 @@ pub mod bench;
 
 use updraft_baselines::{centroid::LiftCentroid, ekf::SoaringEkf, peak::PeakLift};
 use updraft_interfaces::{
-    Component, EnergyRate, EstimatorKind, FaultKind, GuidanceMode, NavState, Particle, Scenario,
+    Component, EnergyRate, EstimatorKind, GuidanceMode, NavState, Particle, RestartPlan, Scenario,
     ThermalEstimate, Tick, streams,
 };
 use updraft_models::{LiftTrigger, TriggerEvent};
@@ -65,9 +65,12 @@ fn build_seeded(scenario: &Scenario, seed: u64) -> Box<dyn ThermalEstimator> {
 /// estimator (counted in [`Estimator::gap_resets`]): it holds its last estimate while
 /// nothing comes, and does not resume from a belief the air has left behind.
 ///
-/// With `faults.kind = "restart"` the estimator is down inside each fault window (its
-/// inputs are lost) and starts afresh at the first measurement after it, as a crashed
-/// and restarted process would (counted in [`Estimator::fault_restarts`]).
+/// With `faults.kind = "restart"` the estimator is down at the ticks of each fault
+/// window ([`RestartPlan`]: its inputs are lost) and is then a new core, as a crashed
+/// and restarted process would be: everything it held is gone (the trigger's filter,
+/// the gap clock, the estimate sequence, which starts again at 0) but the counts it
+/// reports ([`Estimator::fault_restarts`]). The bench's restarted process starts as
+/// [`Estimator::after_crash`], so both paths give the same messages.
 #[derive(Debug)]
 pub struct Estimator {
     kind: EstimatorKind,
@@ -78,9 +81,21 @@ pub struct Estimator {
     rejected_before: u64,
     restart: Option<Restart>,
     gap: GapReset,
-    /// `faults.kind = "restart"`: whether the estimator is down now.
+    /// `faults.kind = "restart"`: the ticks it is down.
+    plan: Option<RestartPlan>,
+    /// Whether the estimator is down now (it restarts at the next measurement).
     down: bool,
     fault_restarts: u64,
+    /// Counts of the cores before the last crash restart (reported, not used).
+    before_crash: Counts,
+}
+
+/// What a crashed core had counted, carried into the next one's reports.
+#[derive(Debug, Clone, Copy, Default)]
+struct Counts {
+    rejected: u64,
+    gap_resets: u64,
+    trigger_restarts: u64,
 }
 
 /// The restart after a gap in the measurements.
@@ -122,7 +137,40 @@ impl Estimator {
 
     /// Times the estimator was started afresh after a gap in the measurements.
     pub fn gap_resets(&self) -> u64 {
-        self.gap.resets
+        self.gap.resets + self.before_crash.gap_resets
+    }
+
+    /// The core a restarted process starts with after the `n`-th crash of
+    /// `faults.kind = "restart"` (1-based): what `updraft sim`'s core is at the first
+    /// measurement after that crash's window. Counts of the earlier process (its
+    /// rejected inputs, resets) are not known to it and start at 0.
+    pub fn after_crash(scenario: &Scenario, n: u64) -> Self {
+        let mut e = Self::fresh(scenario);
+        e.fault_restarts = n;
+        e.replace(Self::crash_stream(n));
+        e
+    }
+
+    /// The filter's substream after the `n`-th crash.
+    fn crash_stream(n: u64) -> u64 {
+        u64::MAX / 2 - n
+    }
+
+    /// A crash restart: a new core (as [`Self::after_crash`]), the counts carried.
+    fn crash_restart(&mut self) {
+        let carried = Counts {
+            rejected: self.rejected_inputs(),
+            gap_resets: self.gap_resets(),
+            trigger_restarts: self.restarts(),
+        };
+        *self = Self::after_crash(&self.scenario, self.fault_restarts + 1);
+        self.before_crash = carried;
+    }
+
+    /// Substream offset of the resets after the latest crash (0 before any): each
+    /// core draws from its own substreams.
+    fn crash_offset(&self) -> u64 {
+        self.fault_restarts << 32
     }
 
     /// Times the estimator was started afresh after an injected downtime
@@ -133,7 +181,7 @@ impl Estimator {
 
     /// Times the estimator was restarted by the lift trigger.
     pub fn restarts(&self) -> u64 {
-        self.restart.as_ref().map_or(0, |r| r.restarts)
+        self.restart.as_ref().map_or(0, |r| r.restarts) + self.before_crash.trigger_restarts
     }
 }
 
@@ -159,6 +207,35 @@ impl Component for Estimator {
     type Error = std::convert::Infallible;
 
     fn from_scenario(scenario: &Scenario) -> Result<Self, Self::Error> {
+        Ok(Self::fresh(scenario))
+    }
+    /// Called only with both inputs does it reach the estimator; with
+    /// `faults.kind = "restart"`, not at the ticks it is down.
+    fn step(
+        &mut self,
+        tick: Tick,
+        (energy, nav): (Option<&EnergyRate>, Option<&NavState>),
+    ) -> Option<ThermalEstimate> {
+        if self.plan.as_ref().is_some_and(|p| p.down(tick.index)) {
+            self.down = true;
+            return None;
+        }
+        let (Some(e), Some(n)) = (energy, nav) else {
+            return None;
+        };
+        if self.down {
+            self.crash_restart();
+        }
+        self.measure(e, n)
+    }
+    fn rejected_inputs(&self) -> u64 {
+        self.inner.rejected_measurements() + self.rejected_before + self.before_crash.rejected
+    }
+}
+
+impl Estimator {
+    /// A new core, as `from_scenario` builds it.
+    fn fresh(scenario: &Scenario) -> Self {
         let g = &scenario.guidance;
         let restart = (g.mode == GuidanceMode::Soar && g.soar.restart_estimator).then(|| Restart {
             trigger: LiftTrigger::for_scenario(scenario),
@@ -173,50 +250,31 @@ impl Component for Estimator {
             seq_offset: 0,
             published: 0,
         };
-        Ok(Self {
+        Self {
             kind: scenario.filter.kind,
             inner: build(scenario),
             scenario: scenario.clone(),
             rejected_before: 0,
             restart,
             gap,
+            plan: RestartPlan::of(scenario),
             down: false,
             fault_restarts: 0,
-        })
-    }
-    /// Called only with both inputs does it reach the estimator; `tick` is not read
-    /// (the measurement carries its time).
-    fn step(
-        &mut self,
-        _tick: Tick,
-        (energy, nav): (Option<&EnergyRate>, Option<&NavState>),
-    ) -> Option<ThermalEstimate> {
-        let (Some(e), Some(n)) = (energy, nav) else {
-            return None;
-        };
-        let t_ns = e.header.sim_time_ns;
-        let faults = &self.scenario.faults;
-        let mut restarted = false;
-        if faults.kind == FaultKind::Restart {
-            if faults.active_at(t_ns) {
-                self.down = true;
-                return None;
-            }
-            restarted = std::mem::take(&mut self.down);
+            before_crash: Counts::default(),
         }
+    }
+
+    /// One measurement (the estimator is up).
+    fn measure(&mut self, e: &EnergyRate, n: &NavState) -> Option<ThermalEstimate> {
+        let t_ns = e.header.sim_time_ns;
         let g = &mut self.gap;
-        let gapped = !restarted
-            && g.last_ns
-                .is_some_and(|last| t_ns > last.saturating_add(g.gap_ns));
+        let gapped = g
+            .last_ns
+            .is_some_and(|last| t_ns > last.saturating_add(g.gap_ns));
         g.last_ns = Some(g.last_ns.map_or(t_ns, |l| l.max(t_ns)));
-        if gapped || restarted {
-            let stream = if restarted {
-                self.fault_restarts += 1;
-                u64::MAX / 2 - self.fault_restarts
-            } else {
-                self.gap.resets += 1;
-                u64::MAX - self.gap.resets
-            };
+        if gapped {
+            self.gap.resets += 1;
+            let stream = u64::MAX - self.gap.resets - self.crash_offset();
             self.gap.seq_offset = self.gap.published;
             self.replace(stream);
             if let Some(r) = &mut self.restart {
@@ -240,17 +298,15 @@ impl Component for Estimator {
                 triggered = Some((r.restarts, r.trigger.filtered_mps()));
             }
         }
-        if let Some((stream, filtered)) = triggered {
-            self.replace(stream);
+        if let Some((n, filtered)) = triggered {
+            self.replace(n + self.crash_offset());
             if let Some(f) = filtered {
                 self.inner.on_lift_trigger(f);
             }
         }
         let mut out = self.inner.handle(e, n);
         if let Some(o) = &mut out {
-            if self.gap.resets + self.fault_restarts > 0 {
-                o.header.seq += self.gap.seq_offset;
-            }
+            o.header.seq += self.gap.seq_offset;
             self.gap.published = o.header.seq + 1;
         }
         if let (Some(r), Some(o)) = (&mut self.restart, &mut out) {
@@ -259,9 +315,6 @@ impl Component for Estimator {
             r.last = Some(*o);
         }
         out
-    }
-    fn rejected_inputs(&self) -> u64 {
-        self.inner.rejected_measurements() + self.rejected_before
     }
 }
 
@@ -369,6 +422,42 @@ mod tests {
         assert_eq!(held.gap_resets(), 0);
         let fresh = run(&mut Estimator::from_scenario(&s).unwrap(), 1500..2000);
         assert_ne!(resumed[0].state_mean, fresh[0].state_mean);
+    }
+
+    #[test]
+    fn a_crash_restart_is_a_new_core_as_a_restarted_process_builds_it() {
+        let mut s = Scenario::default();
+        s.filter.particles = 300;
+        s.faults.kind = updraft_interfaces::FaultKind::Restart;
+        s.faults.start_s = 4.0;
+        s.faults.duration_s = 2.0;
+        let run = |est: &mut Estimator, ticks: std::ops::Range<u64>| -> Vec<ThermalEstimate> {
+            ticks
+                .filter_map(|k| {
+                    let (tick, e, n) = level_flight(k);
+                    est.step(tick, (Some(&e), Some(&n)))
+                })
+                .collect()
+        };
+        // 50 Hz: down at ticks 200..300, a new core from 300.
+        let mut sim = Estimator::from_scenario(&s).unwrap();
+        let before = run(&mut sim, 0..200);
+        assert!(run(&mut sim, 200..300).is_empty(), "down in the window");
+        let after = run(&mut sim, 300..600);
+        let restarted = run(&mut Estimator::after_crash(&s, 1), 300..600);
+        assert!(!before.is_empty() && !after.is_empty());
+        // Equal but for the wall-clock update time.
+        let key = |v: &[ThermalEstimate]| -> Vec<_> {
+            v.iter()
+                .map(|e| (e.header, e.state_mean, e.state_cov, e.trust, e.r2_m))
+                .collect()
+        };
+        assert_eq!(key(&after), key(&restarted));
+        assert_eq!(after[0].header.seq, 0, "a new process numbers from 0");
+        assert_eq!(sim.fault_restarts(), 1);
+        // Not the first core's continuation, nor a fresh run's first core.
+        let fresh = run(&mut Estimator::from_scenario(&s).unwrap(), 300..600);
+        assert_ne!(after[0].state_mean, fresh[0].state_mean);
     }
 
     #[test]

@@ -4,8 +4,9 @@
 //! Sensor faults (`nan`, `inf`, `stuck`, `spike`, `dropout`, `clock-jump`) are applied
 //! by the sensor-bridge core, seeded from the run's seed (stream
 //! [`crate::streams::FAULTS`]), so `updraft sim` and a lockstep `updraft run` see the
-//! same faulty messages. `restart` replaces the estimator by a fresh one after a
-//! downtime (in the estimator core, so both paths agree too). `hang` stops a component
+//! same faulty messages. `restart` crashes the estimator at the start of each window
+//! and brings up a new one after it ([`RestartPlan`]: a real process exit and restart
+//! on the bench, a new core in `updraft sim`; both give the same messages). `hang` stops a component
 //! process for a time in the bench (wall time; in lockstep it delays the run, not its
 //! data; `updraft sim` has no processes and ignores it).
 
@@ -34,8 +35,8 @@ pub enum FaultKind {
     ClockJump,
     /// `faults.component` stops servicing for `faults.duration_s` of wall time (bench).
     Hang,
-    /// The estimator is down for `faults.duration_s` (its inputs lost), then starts
-    /// afresh, as after a crash and restart.
+    /// The estimator crashes and is down for `faults.duration_s` (its inputs lost),
+    /// then a new one starts (on the bench a new process, started by `updraft run`).
     Restart,
 }
 
@@ -243,6 +244,14 @@ impl FaultConfig {
             self.clock_jump_s != 0.0 && self.clock_jump_s.abs() <= 3600.0,
             "non-zero and within ±3600",
         );
+        if self.kind == FaultKind::Restart {
+            check(
+                "duration_s",
+                self.duration_s,
+                self.duration_s <= MAX_RESTART_DOWN_S,
+                &format!("<= {MAX_RESTART_DOWN_S} for a restart"),
+            );
+        }
         if self.kind == FaultKind::Hang {
             check(
                 "duration_s",
@@ -252,6 +261,118 @@ impl FaultConfig {
             );
         }
         e
+    }
+}
+
+/// Most estimator restarts in one run (`faults.kind = "restart"` with a period):
+/// beyond it the scenario is refused.
+pub const MAX_RESTARTS: u64 = 1000;
+
+/// Longest downtime of a `restart`, s of sim time.
+pub const MAX_RESTART_DOWN_S: f64 = 3600.0;
+
+/// Exit status of a component process that crashed on purpose (`faults.kind =
+/// "restart"`: the estimator exits at the first tick of each fault window, its ports
+/// left as a killed process leaves them); `updraft run` restarts it (EX_TEMPFAIL).
+pub const EXIT_INJECTED_CRASH: i32 = 75;
+
+/// The ticks a `faults.kind = "restart"` run has the thermal estimator down: plain,
+/// deterministic rules every process of the bench (and `updraft sim`) applies alike.
+/// The estimator is down at tick `k` when `k`'s sim time is inside a fault window; a
+/// maximal run of down ticks is one crash: the process dies at its first tick and a
+/// new one handles the ticks from the first tick after it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RestartPlan {
+    faults: FaultConfig,
+    plant_hz: f64,
+    total_ticks: u64,
+}
+
+impl RestartPlan {
+    /// The plan of a scenario, `None` unless it injects `restart`.
+    pub fn of(s: &crate::Scenario) -> Option<Self> {
+        (s.faults.kind == FaultKind::Restart).then(|| Self {
+            faults: s.faults.clone(),
+            plant_hz: s.clock.plant_hz,
+            total_ticks: s.total_ticks(),
+        })
+    }
+
+    fn time_ns(&self, tick: u64) -> u64 {
+        (tick as f64 * 1e9 / self.plant_hz).round() as u64
+    }
+
+    /// Whether the estimator is down at `tick`.
+    pub fn down(&self, tick: u64) -> bool {
+        self.faults.active_at(self.time_ns(tick))
+    }
+
+    /// The first tick at or after `tick` at which the estimator is up.
+    pub fn up_from(&self, tick: u64) -> u64 {
+        if !self.down(tick) {
+            return tick;
+        }
+        let f = &self.faults;
+        let t = self.time_ns(tick) as f64 * 1e-9 - f.start_s;
+        let w = if f.period_s > 0.0 {
+            (t / f.period_s).floor().max(0.0)
+        } else {
+            0.0
+        };
+        let end_s = f.start_s + w * f.period_s + f.duration_s;
+        // Just before the window's end, then tick by tick (rounding checked by `down`).
+        let mut k = ((end_s * self.plant_hz).floor() as u64)
+            .saturating_sub(1)
+            .max(tick);
+        while self.down(k) {
+            k += 1;
+        }
+        k
+    }
+
+    /// The crash of fault window `w` (0-based): its first down tick and the first
+    /// tick after it; `None` if no tick of the run falls inside the window.
+    fn window_crash(&self, w: u64) -> Option<(u64, u64)> {
+        let f = &self.faults;
+        let a = f.start_s + w as f64 * f.period_s;
+        // The first tick at or after the window's start (rounding checked by `down`).
+        let mut k = ((a * self.plant_hz).floor() as u64).saturating_sub(1);
+        let last = (((a + f.duration_s) * self.plant_hz).ceil() as u64).min(self.total_ticks);
+        while k <= last {
+            if self.down(k) {
+                return Some((k, self.up_from(k)));
+            }
+            k += 1;
+        }
+        None
+    }
+
+    /// Fault windows that open within the run (at most [`MAX_RESTARTS`] + 1 counted).
+    fn windows(&self) -> u64 {
+        let f = &self.faults;
+        let run_s = self.total_ticks as f64 / self.plant_hz;
+        if f.start_s > run_s {
+            0
+        } else if f.period_s > 0.0 {
+            (((run_s - f.start_s) / f.period_s).floor() as u64).min(MAX_RESTARTS) + 1
+        } else {
+            1
+        }
+    }
+
+    /// The `n`-th crash (1-based): its first down tick and the first tick after it;
+    /// `None` if the run has fewer.
+    pub fn crash(&self, n: u64) -> Option<(u64, u64)> {
+        (0..self.windows())
+            .filter_map(|w| self.window_crash(w))
+            .nth(usize::try_from(n.checked_sub(1)?).ok()?)
+    }
+
+    /// Crashes in the whole run (counted up to [`MAX_RESTARTS`] + 1).
+    pub fn crashes(&self) -> u64 {
+        (0..self.windows())
+            .filter(|w| self.window_crash(*w).is_some())
+            .count() as u64
     }
 }
 
@@ -302,6 +423,35 @@ mod tests {
         );
         assert!(e.contains("faults.clock_jump_s must be non-zero"), "{e}");
         assert!(FaultConfig::default().errors().is_empty());
+    }
+
+    #[test]
+    fn a_restart_plan_has_one_crash_per_window_with_a_tick_in_it() {
+        let mut s = crate::Scenario {
+            duration_s: 100.0,
+            faults: FaultConfig {
+                kind: FaultKind::Restart,
+                start_s: 10.0,
+                duration_s: 2.0,
+                period_s: 30.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let p = RestartPlan::of(&s).unwrap();
+        // 50 Hz: windows [10, 12), [40, 42), [70, 72) s; [100, 102) is past the end
+        // but its first tick (the last of the run, 5000) is in it; the next process
+        // would start after the window, past the run.
+        assert_eq!(p.crash(1), Some((500, 600)));
+        assert_eq!(p.crash(2), Some((2000, 2100)));
+        assert_eq!(p.crash(3), Some((3500, 3600)));
+        assert_eq!(p.crash(4), Some((5000, 5100)));
+        assert_eq!((p.crash(5), p.crashes()), (None, 4));
+        assert!(!p.down(499) && p.down(500) && p.down(599) && !p.down(600));
+        assert_eq!(p.up_from(550), 600);
+        assert_eq!(p.up_from(601), 601);
+        s.faults.kind = FaultKind::Nan;
+        assert!(RestartPlan::of(&s).is_none());
     }
 
     #[test]

@@ -26,7 +26,7 @@ pub mod topics;
 pub use component::{Component, RunEnd, Tick};
 pub use embedded::{EMBEDDED, Embedded, embedded};
 pub use estimator::ThermalEstimator;
-pub use faults::{FaultChannel, FaultComponent, FaultConfig, FaultKind};
+pub use faults::{FaultChannel, FaultComponent, FaultConfig, FaultKind, RestartPlan};
 pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 pub use messages::*;
 pub use scenario::*;

@@ -499,6 +499,10 @@ pub mod ack_flags {
     /// The plant's last word: every component has handled the last tick (or the run
     /// was stopped); everyone may now exit. Its `header.tick` is one past the last tick.
     pub const FINAL: u32 = 1;
+    /// A restarted process's first word (`faults.kind = "restart"`): its ack of the
+    /// last tick its crashed predecessor was down for (so an ack like any other); it
+    /// handles the ticks after it. The plant starts the next tick only once it came.
+    pub const REJOIN: u32 = 2;
     /// Values of [`super::TickAck::end_reason`] in the final ack.
     pub const END_STOPPED: u32 = 0;
     pub const END_DURATION_REACHED: u32 = 1;

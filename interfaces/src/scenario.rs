@@ -1604,6 +1604,16 @@ impl Scenario {
         c.ge(&q("revisit_after_s"), o.revisit_after_s, 0.0);
         c.gt(&q("estimator_timeout_s"), o.estimator_timeout_s, 0.0);
         c.errors.extend(self.faults.errors());
+        if let Some(p) = crate::RestartPlan::of(self)
+            && self.faults.errors().is_empty()
+            && p.crashes() > crate::faults::MAX_RESTARTS
+        {
+            c.errors.push(format!(
+                "faults: {} estimator restarts in this run, at most {} (a longer faults.period_s)",
+                p.crashes(),
+                crate::faults::MAX_RESTARTS
+            ));
+        }
 
         if c.errors.is_empty() {
             Ok(())

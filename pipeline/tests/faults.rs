@@ -118,11 +118,19 @@ fn a_restarted_estimator_reconverges() {
         .filter(|e| (80.0..85.0).contains(&e.header.sim_time_s()))
         .count();
     assert_eq!(down, 0);
+    // A new core numbers its estimates from 0, as a restarted process does: one
+    // step back, at the first estimate after the window.
     let seqs: Vec<u64> = rec.estimates.iter().map(|e| e.header.seq).collect();
-    assert!(
-        seqs.windows(2).all(|w| w[1] == w[0] + 1),
-        "the sequence runs on"
-    );
+    let backs: Vec<usize> = (1..seqs.len())
+        .filter(|&i| seqs[i] <= seqs[i - 1])
+        .collect();
+    assert_eq!(backs.len(), 1, "{seqs:?}");
+    let i = backs[0];
+    assert_eq!(seqs[i], 0);
+    assert!(rec.estimates[i].header.sim_time_s() >= 85.0);
+    assert!(rec.estimates[i - 1].header.sim_time_s() < 80.0);
+    assert!(seqs[..i].windows(2).all(|w| w[1] == w[0] + 1));
+    assert!(seqs[i..].windows(2).all(|w| w[1] == w[0] + 1));
     let f = rec.summary(&s).faults.unwrap();
     assert_eq!((f.injected, f.estimator_restarts), (1, 1));
     // A fresh filter in mid-flight is not the paper's start over the thermal: this

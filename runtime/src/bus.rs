@@ -371,6 +371,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> In<T> {
         Ok(last)
     }
 
+    /// Drops the queued messages of ticks before `tick` (`tick_of` reads a message's
+    /// tick): what a restarted process received for ticks its predecessor was down
+    /// for. Returns how many.
+    pub fn drop_before(&mut self, tick: u64, tick_of: impl Fn(&T) -> u64) -> usize {
+        let mut n = 0;
+        while self.queue.front().is_some_and(|m| tick_of(m) < tick) {
+            self.queue.pop_front();
+            n += 1;
+        }
+        n
+    }
+
     /// Drops everything queued, keeping the newest (for observers that want the
     /// latest value only).
     pub fn latest(&mut self) -> Option<T> {

@@ -17,7 +17,7 @@
 
 use std::collections::VecDeque;
 
-use updraft_interfaces::{TickAck, ack_flags};
+use updraft_interfaces::{RestartPlan, TickAck, ack_flags};
 
 use crate::component::ComponentId;
 
@@ -34,6 +34,9 @@ pub struct Barrier {
     latency_ticks: u64,
     /// Ticks handled (last acknowledged tick + 1), indexed like [`ComponentId::ALL`].
     handled: [u64; 6],
+    /// `faults.kind = "restart"`: the ticks the thermal estimator is down, which count
+    /// as handled by it (its process crashed; nobody waits for its ack of them).
+    restarts: Option<RestartPlan>,
 }
 
 impl Barrier {
@@ -44,7 +47,15 @@ impl Barrier {
         Self {
             latency_ticks,
             handled: [0; 6],
+            restarts: None,
         }
+    }
+
+    /// The barrier of a run with `faults.kind = "restart"` (`plan`), see
+    /// [`RestartPlan`]: the estimator's down ticks count as handled.
+    pub fn with_restarts(mut self, plan: Option<RestartPlan>) -> Self {
+        self.restarts = plan;
+        self
     }
 
     fn index(c: ComponentId) -> usize {
@@ -60,9 +71,13 @@ impl Barrier {
         self.handled[i] = self.handled[i].max(tick + 1);
     }
 
-    /// Ticks `c` has handled.
+    /// Ticks `c` has handled (a crashed estimator's down ticks included).
     pub fn handled(&self, c: ComponentId) -> u64 {
-        self.handled[Self::index(c)]
+        let h = self.handled[Self::index(c)];
+        match &self.restarts {
+            Some(p) if c == ComponentId::ThermalEstimator => p.up_from(h),
+            _ => h,
+        }
     }
 
     /// Ticks component `c` must have handled before the plant starts tick `k`.
@@ -118,6 +133,9 @@ pub struct AckGate {
     /// Acks that skipped ticks (only possible if a buffer overflowed: never in lockstep).
     skipped_ticks: u64,
     final_seen: bool,
+    /// `faults.kind = "restart"`: the ticks the thermal estimator (if upstream) is
+    /// down, ready for it with a zero ack (nothing published).
+    restarts: Option<(usize, RestartPlan)>,
 }
 
 impl AckGate {
@@ -127,7 +145,19 @@ impl AckGate {
             queues: vec![VecDeque::new(); upstream.len()],
             skipped_ticks: 0,
             final_seen: false,
+            restarts: None,
         }
+    }
+
+    /// The gate of a run with `faults.kind = "restart"` (`plan`): at the thermal
+    /// estimator's down ticks its ack is not waited for ([`RestartPlan`]).
+    pub fn with_restarts(mut self, plan: Option<RestartPlan>) -> Self {
+        let i = self
+            .upstream
+            .iter()
+            .position(|c| *c == ComponentId::ThermalEstimator);
+        self.restarts = i.zip(plan);
+        self
     }
 
     /// Queues an ack received from `from`. The plant's final ack is remembered and
@@ -152,15 +182,29 @@ impl AckGate {
         self.skipped_ticks
     }
 
+    /// The latest of the upstreams' oldest queued acks, once each has one: the first
+    /// tick that may be complete for a process that joined late (realtime restart).
+    pub fn first_complete(&self) -> Option<u64> {
+        self.queues
+            .iter()
+            .map(|q| q.front().map(|a| a.header.tick))
+            .try_fold(0, |m, t| t.map(|t| m.max(t)))
+    }
+
     /// The state of tick `t`. Stale acks (ticks before `t`) are discarded. `Ready`
     /// removes the tick's acks from the queues.
     pub fn take(&mut self, t: u64) -> GateState {
         let mut all = true;
-        for q in &mut self.queues {
+        let down = match &self.restarts {
+            Some((i, p)) if p.down(t) => Some(*i),
+            _ => None,
+        };
+        for (i, q) in self.queues.iter_mut().enumerate() {
             while q.front().is_some_and(|a| a.header.tick < t) {
                 q.pop_front();
             }
             match q.front() {
+                _ if down == Some(i) => {}
                 Some(a) if a.header.tick == t => {}
                 Some(_) => {
                     // This upstream moved past `t` without acknowledging it.
@@ -171,11 +215,28 @@ impl AckGate {
             }
         }
         if all {
-            let acks = self
-                .queues
-                .iter_mut()
-                .map(|q| q.pop_front().expect("checked above"))
-                .collect();
+            let mut acks: Vec<TickAck> = Vec::with_capacity(self.queues.len());
+            for (i, q) in self.queues.iter_mut().enumerate() {
+                if down == Some(i) {
+                    // The crashed estimator's tick: nothing published.
+                    let mut a = TickAck::default();
+                    a.header.tick = t;
+                    a.component = ComponentId::ThermalEstimator.code();
+                    acks.push(a);
+                } else {
+                    acks.push(q.pop_front().expect("checked above"));
+                }
+            }
+            // A zero ack takes its sim time from the others (every gate with the
+            // estimator upstream has another upstream).
+            if let Some(i) = down {
+                let ns = acks
+                    .iter()
+                    .enumerate()
+                    .find(|(j, _)| *j != i)
+                    .map_or(0, |(_, a)| a.header.sim_time_ns);
+                acks[i].header.sim_time_ns = ns;
+            }
             GateState::Ready(acks)
         } else if self.final_seen {
             GateState::Finished
@@ -194,6 +255,65 @@ mod tests {
         let mut a = TickAck::default();
         a.header.tick = tick;
         a
+    }
+
+    fn restart_plan() -> RestartPlan {
+        let s = updraft_interfaces::Scenario {
+            duration_s: 10.0,
+            faults: updraft_interfaces::FaultConfig {
+                kind: updraft_interfaces::FaultKind::Restart,
+                start_s: 1.0,
+                duration_s: 0.1,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        // 50 Hz: the estimator is down at ticks 50..55.
+        RestartPlan::of(&s).unwrap()
+    }
+
+    #[test]
+    fn a_crashed_estimators_down_ticks_count_as_handled_and_pass_the_gates() {
+        let plan = restart_plan();
+        let mut b = Barrier::new(1).with_restarts(Some(plan.clone()));
+        for c in ComponentId::ALL {
+            b.acknowledge(c, 49);
+        }
+        // The estimator died at tick 50: nobody waits for its ticks 50..55.
+        assert_eq!(b.handled(ThermalEstimator), 55);
+        for c in ComponentId::ALL {
+            if c != ThermalEstimator {
+                b.acknowledge(c, 54);
+            }
+        }
+        assert!(b.may_start(55));
+        assert!(!b.may_start(56), "tick 55 is the new process's");
+        // Guidance's gate: zero acks for the estimator at 50..55, its own from 55.
+        let mut g = AckGate::new(SoaringGuidance.upstream()).with_restarts(Some(plan));
+        for k in 50..56 {
+            for c in SoaringGuidance.upstream() {
+                if *c != ThermalEstimator || k == 55 {
+                    let mut a = ack(k);
+                    a.header.sim_time_ns = k * 20_000_000;
+                    g.push(*c, a);
+                }
+            }
+        }
+        for k in 50..55 {
+            let GateState::Ready(acks) = g.take(k) else {
+                panic!("tick {k} not ready");
+            };
+            assert_eq!(acks[3].published, Default::default());
+            assert_eq!(acks[3].header.sim_time_ns, k * 20_000_000);
+        }
+        assert!(matches!(g.take(55), GateState::Ready(_)));
+        assert_eq!(g.take(56), GateState::Waiting);
+        // Without the plan the same acks leave tick 50 waiting.
+        let mut plain = AckGate::new(SoaringGuidance.upstream());
+        for c in &SoaringGuidance.upstream()[..3] {
+            plain.push(*c, ack(50));
+        }
+        assert_eq!(plain.take(50), GateState::Waiting);
     }
 
     #[test]

@@ -11,7 +11,9 @@
 
 use std::path::PathBuf;
 
-use updraft_interfaces::{Health, Scenario, Tick, TickAck, Topic, TopicCounts};
+use updraft_interfaces::{
+    Health, RestartPlan, Scenario, Tick, TickAck, Topic, TopicCounts, ack_flags,
+};
 
 use crate::health::{Counters, HealthReporter, state};
 use crate::{
@@ -37,6 +39,9 @@ pub struct ProcessConfig {
     pub mavlink: MavlinkOptions,
     /// log-replay and flight-recorder: the IGC file replayed (`updraft run --replay`).
     pub replay: Option<PathBuf>,
+    /// thermal-estimator: this process replaces the one that crashed for the
+    /// `restarted`-th time (`faults.kind = "restart"`); 0: the first process.
+    pub restarted: u64,
 }
 
 /// MAVLink options of a process (companion-computer mode and its loopback).
@@ -211,6 +216,11 @@ pub struct Shell {
     wakers: Vec<Waker>,
     counters: Counters,
     hang: Option<Hang>,
+    /// The first tick this process handles: 0, or for a restarted process the first
+    /// after its predecessor's crash.
+    first_tick: u64,
+    clock: ClockMode,
+    scenario: Scenario,
 }
 
 impl Shell {
@@ -242,8 +252,10 @@ impl Shell {
         // In realtime every process that feeds a stage wakes it (not only the last
         // of its inputs): a stage gated on fewer inputs than it reads
         // ([`Shell::open_with_upstream`]) still runs when a slow one has not answered.
+        let plan = RestartPlan::of(&cfg.scenario);
         let mut wake = me.downstream();
-        if cfg.clock == ClockMode::Realtime {
+        // With a crashing estimator its downstream cannot rely on its wake-ups either.
+        if cfg.clock == ClockMode::Realtime || plan.is_some() {
             for d in ComponentId::ALL {
                 if d != ComponentId::FlightRecorder
                     && d.upstream().contains(&me)
@@ -257,8 +269,26 @@ impl Shell {
             .iter()
             .map(|c| bus.waker(c.name()))
             .collect::<Result<Vec<_>, _>>()?;
+        let first_tick = match (cfg.restarted, &plan) {
+            (0, _) => 0,
+            (n, Some(p)) if me == ComponentId::ThermalEstimator => match p.crash(n) {
+                Some((_, up)) => up,
+                None => {
+                    return Err(RuntimeError::Config(format!(
+                        "--restarted {n}: the scenario's run has {} estimator crash(es)",
+                        p.crashes()
+                    )));
+                }
+            },
+            (n, _) => {
+                return Err(RuntimeError::Config(format!(
+                    "--restarted {n}: only the thermal-estimator of a run with \
+                     faults.kind = \"restart\" is restarted"
+                )));
+            }
+        };
         Ok(Self {
-            gate: AckGate::new(upstream),
+            gate: AckGate::new(upstream).with_restarts(plan),
             upstream,
             health: HealthReporter::new(me, &cfg.scenario),
             bus,
@@ -269,14 +299,27 @@ impl Shell {
             wakers,
             counters: Counters::default(),
             hang: Hang::of(me, &cfg.scenario),
+            first_tick,
+            clock: cfg.clock,
+            scenario: cfg.scenario.clone(),
         })
+    }
+
+    /// The first tick this process handles (see [`ProcessConfig::restarted`]).
+    pub fn first_tick(&self) -> u64 {
+        self.first_tick
     }
 
     /// Creates the ack publisher (last: its existence says every port is up) and
     /// tells the plant and `updraft run` this process is ready.
     fn finish_setup(&self) -> Result<(AckOut, EventLoop), RuntimeError> {
         let wake = self.bus.wake_listener(self.me.name())?;
-        let ack_out = self.bus.ack_publisher(self.me)?;
+        let mut ack_out = self.bus.ack_publisher(self.me)?;
+        if let Some(last_down) = self.first_tick.checked_sub(1) {
+            // A restarted process: its first word, before the plant is woken.
+            let ns = self.scenario.tick_time_ns(last_down);
+            ack_out.send(last_down, ns, TopicCounts::default(), ack_flags::REJOIN)?;
+        }
         for of in [ComponentId::SimPlant.name(), crate::LAUNCHER] {
             self.bus.waker(of)?.notify(wake_id::READY)?;
         }
@@ -318,12 +361,24 @@ pub fn run_stage<S: Stage>(mut shell: Shell, stage: &mut S) -> Result<Ending, Ru
         )));
     }
     let (mut ack_out, event_loop) = shell.finish_setup()?;
-    let mut next: u64 = 0;
+    let mut next: u64 = shell.first_tick;
+    // Realtime: a restarted process takes up at the first tick all its inputs are
+    // still to come for, acknowledging the ones before it with nothing published.
+    let mut catch_up = shell.first_tick > 0 && shell.clock == ClockMode::Realtime;
     let mut last_sim_ns: u64 = 0;
     let exit = event_loop.run(|_| {
         shell.drain_acks()?;
         stage.drain()?;
         let mut handled = 0;
+        if catch_up && let Some(first) = shell.gate.first_complete() {
+            catch_up = false;
+            while next < first {
+                let ns = shell.scenario.tick_time_ns(next);
+                ack_out.send(next, ns, TopicCounts::default(), 0)?;
+                next += 1;
+                handled += 1;
+            }
+        }
         loop {
             match shell.gate.take(next) {
                 GateState::Ready(acks) => {

@@ -31,6 +31,8 @@ struct EstimatorStage {
     cloud: Vec<Particle>,
     /// `filter.reset_gap_s`, for the message of a fresh start.
     reset_gap_s: f64,
+    /// `faults.kind = "restart"`: the ticks this process crashes at.
+    crashes: Option<updraft_interfaces::RestartPlan>,
 }
 
 impl Stage for EstimatorStage {
@@ -43,6 +45,23 @@ impl Stage for EstimatorStage {
     }
 
     fn handle(&mut self, t: &TickIn, published: &mut TopicCounts) -> Result<(), RuntimeError> {
+        if self.crashes.as_ref().is_some_and(|p| p.down(t.tick)) {
+            // The injected crash: gone at once, the ports left as a killed process
+            // leaves them; `updraft run` starts a new process for the ticks after
+            // the window.
+            use std::io::Write as _;
+            let line = format!(
+                "thermal-estimator: fault injected: crashing at tick {} ({:.2} s)\n",
+                t.tick,
+                t.sim_time_ns as f64 * 1e-9
+            );
+            let _ = std::io::stderr().write_all(line.as_bytes());
+            std::process::exit(updraft_interfaces::faults::EXIT_INJECTED_CRASH);
+        }
+        // A restarted process may hold what was published for its predecessor's
+        // down ticks: never this tick's.
+        self.nav_in.drop_before(t.tick, |m| m.header.tick);
+        self.rate_in.drop_before(t.tick, |m| m.header.tick);
         let nav = t.take(&mut self.nav_in, ComponentId::SensorBridge)?;
         let rate = t.take(&mut self.rate_in, ComponentId::EnergyEstimator)?;
         let tick = t.core_tick();
@@ -123,7 +142,16 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         )));
     }
     let shell = Shell::open::<EstimatorStage>(cfg)?;
-    let core: Estimator = component::build(s);
+    let core: Estimator = match cfg.restarted {
+        0 => component::build(s),
+        n => {
+            eprintln!(
+                "thermal-estimator: restarted after crash {n}: handling the ticks from {}",
+                shell.first_tick()
+            );
+            Estimator::after_crash(s, n)
+        }
+    };
     // Only an estimator with particles has a cloud to publish.
     let period = period.filter(|_| core.particle_count() > 0);
     let mut stage = EstimatorStage {
@@ -141,6 +169,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         cloud_seq: 0,
         cloud: Vec::with_capacity(cfg.cloud_particles),
         reset_gap_s: s.filter.reset_gap_s,
+        crashes: updraft_interfaces::RestartPlan::of(s),
     };
     run_stage(shell, &mut stage)
 }

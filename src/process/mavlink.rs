@@ -838,7 +838,8 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         } else {
             Vec::new()
         },
-        barrier: Barrier::new(s.command_latency_ticks()),
+        barrier: Barrier::new(s.command_latency_ticks())
+            .with_restarts(updraft_interfaces::RestartPlan::of(s)),
         energy: bus.waker(ComponentId::EnergyEstimator.name())?,
         recorder: bus.waker(ComponentId::FlightRecorder.name())?,
         everyone: others

@@ -134,6 +134,10 @@ struct PlantShell {
     command_in: In<GuidanceCommand>,
     acks: Vec<AckIn>,
     barrier: Barrier,
+    /// `faults.kind = "restart"`: when the estimator crashes.
+    restarts: Option<updraft_interfaces::RestartPlan>,
+    /// The first tick the latest restarted estimator handles (its rejoin ack's + 1).
+    rejoined: u64,
     /// Commands received, with the tick that produced them, oldest first.
     pending: VecDeque<GuidanceCommand>,
     ack_out: updraft_runtime::AckOut,
@@ -172,6 +176,9 @@ impl PlantShell {
         self.command_in.drain()?;
         for (of, ack) in received {
             self.barrier.acknowledge(of, ack.header.tick);
+            if ack.flags & ack_flags::REJOIN != 0 && of == ComponentId::ThermalEstimator {
+                self.rejoined = self.rejoined.max(ack.header.tick + 1);
+            }
             if of == ComponentId::SoaringGuidance {
                 let n = ack.published[Topic::GuidanceCommand];
                 for _ in 0..n {
@@ -321,9 +328,26 @@ impl PlantShell {
         Ok(())
     }
 
+    /// Lockstep, `faults.kind = "restart"`: whether the estimator is up for tick `k`:
+    /// after a crash window, tick `k` waits for the new process's rejoin ack (so it
+    /// has its ports before anything of `k` is published). At the run's end (`k` =
+    /// the ticks run) a crash still open waits for it too, or it would miss the end.
+    fn estimator_up_for(&self, k: u64) -> bool {
+        let Some(p) = &self.restarts else {
+            return true;
+        };
+        match k.checked_sub(1) {
+            Some(prev) if p.down(prev) => self.rejoined >= p.up_from(prev),
+            _ => true,
+        }
+    }
+
     fn step_lockstep(&mut self) -> Result<Flow, RuntimeError> {
         let before = self.next;
-        while self.end.is_none() && self.barrier.may_start(self.next) {
+        while self.end.is_none()
+            && self.barrier.may_start(self.next)
+            && self.estimator_up_for(self.next)
+        {
             self.tick(0, true)?;
         }
         if self.next > before {
@@ -339,7 +363,7 @@ impl PlantShell {
             }
         }
         if let Some(reason) = self.end {
-            if self.barrier.all_handled(self.next) {
+            if self.barrier.all_handled(self.next) && self.estimator_up_for(self.next) {
                 self.report_longest_wait();
                 self.finish(reason)?;
                 return Ok(Flow::Done);
@@ -521,7 +545,10 @@ fn run_world(
             .iter()
             .map(|c| bus.ack_subscriber(*c))
             .collect::<Result<Vec<_>, _>>()?,
-        barrier: Barrier::new(s.command_latency_ticks()),
+        barrier: Barrier::new(s.command_latency_ticks())
+            .with_restarts(updraft_interfaces::RestartPlan::of(s)),
+        restarts: updraft_interfaces::RestartPlan::of(s),
+        rejoined: 0,
         pending: VecDeque::new(),
         downstream: downstream
             .iter()

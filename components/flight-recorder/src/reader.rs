@@ -446,6 +446,7 @@ impl FlightLog {
             e.lost += c.lost;
             e.duplicates += c.duplicates;
             e.reordered += c.reordered;
+            e.restarts += c.restarts;
         }
         report
     }

@@ -68,6 +68,10 @@ pub struct LossCounts {
     pub reordered: u64,
     /// Messages refused: a non-finite number (JSON cannot hold NaN or Inf).
     pub rejected: u64,
+    /// Times the sequence started again at 0: a publisher's process was restarted
+    /// (a new process numbers its messages from 0). Not a loss.
+    #[serde(default)]
+    pub restarts: u64,
 }
 
 impl LossCounts {
@@ -78,6 +82,7 @@ impl LossCounts {
         self.duplicates += o.duplicates;
         self.reordered += o.reordered;
         self.rejected += o.rejected;
+        self.restarts += o.restarts;
     }
 
     /// Whether anything went wrong (lost, duplicated, reordered or rejected messages).
@@ -114,6 +119,7 @@ impl LossReport {
                 ("duplicates", c.duplicates),
                 ("reordered", c.reordered),
                 ("rejected", c.rejected),
+                ("restarts", c.restarts),
             ] {
                 m.insert(format!("{topic}.{k}"), v.to_string());
             }
@@ -141,6 +147,7 @@ impl LossReport {
                 "duplicates" => c.duplicates = v,
                 "reordered" => c.reordered = v,
                 "rejected" => c.rejected = v,
+                "restarts" => c.restarts = v,
                 _ => {}
             }
         }
@@ -159,6 +166,9 @@ pub enum SeqVerdict {
     Late,
     /// Behind, and already seen.
     Duplicate,
+    /// 0 again after later numbers: the publisher's process was restarted; the
+    /// numbers start over (a duplicate of message 0 reads as this too).
+    Restarted,
 }
 
 /// Expects `0, 1, 2, …` from one publisher and counts what differs.
@@ -173,7 +183,13 @@ impl SequenceTracker {
     /// Accounts for one received message with sequence number `seq`.
     pub fn observe(&mut self, seq: u64) -> SeqVerdict {
         self.counts.received += 1;
-        if seq == self.next {
+        if seq == 0 && self.next > 0 {
+            // A new epoch: what the old one missed stays counted lost.
+            self.counts.restarts += 1;
+            self.missing.clear();
+            self.next = 1;
+            SeqVerdict::Restarted
+        } else if seq == self.next {
             self.next = seq.saturating_add(1);
             SeqVerdict::InOrder
         } else if seq > self.next {
@@ -496,6 +512,17 @@ mod tests {
             (c.received, c.lost, c.reordered, c.duplicates),
             (7, 1, 1, 2)
         );
+        // A restarted publisher numbers from 0 again: a new epoch, nothing lost.
+        let before = t.counts();
+        assert_eq!(t.observe(0), SeqVerdict::Restarted);
+        assert_eq!(t.observe(1), SeqVerdict::InOrder);
+        assert_eq!(t.observe(2), SeqVerdict::InOrder);
+        let after = t.counts();
+        assert_eq!(after.restarts, before.restarts + 1);
+        assert_eq!(
+            (after.lost, after.duplicates, after.reordered),
+            (before.lost, before.duplicates, before.reordered)
+        );
     }
 
     #[test]
@@ -527,6 +554,7 @@ mod tests {
                 duplicates: 1,
                 reordered: 3,
                 rejected: 1,
+                restarts: 2,
             },
         );
         r.per_topic.insert("health".into(), LossCounts::default());
