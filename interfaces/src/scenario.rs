@@ -1658,7 +1658,8 @@ impl Scenario {
             }
             let last = i == parts.len() - 1;
             if last && index.is_none() {
-                table.insert(name.to_string(), parsed);
+                let v = as_kind_of(table.get(name), parsed, value);
+                table.insert(name.to_string(), v);
                 break;
             }
             node = table.get_mut(name).expect("checked above");
@@ -1671,7 +1672,7 @@ impl Scenario {
                     ScenarioError::Parse(format!("{key:?}: index {idx} out of range (len {len})"))
                 })?;
                 if last {
-                    *node = parsed;
+                    *node = as_kind_of(Some(node), parsed, value);
                     break;
                 }
             }
@@ -1686,9 +1687,36 @@ impl Scenario {
     }
 }
 
+/// `parsed` for a key that holds `existing`: the text itself where the key holds a
+/// string and the text read as another TOML type (`nan`, `inf`, `true`: names of
+/// `faults.kind`, say, not numbers).
+fn as_kind_of(existing: Option<&toml::Value>, parsed: toml::Value, text: &str) -> toml::Value {
+    match existing {
+        Some(toml::Value::String(_)) if !parsed.is_str() => toml::Value::String(text.to_string()),
+        _ => parsed,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_override_of_a_string_key_takes_a_word_that_reads_as_a_number() {
+        let s = Scenario::default();
+        for (word, kind) in [
+            ("nan", crate::FaultKind::Nan),
+            ("inf", crate::FaultKind::Inf),
+            ("\"spike\"", crate::FaultKind::Spike),
+        ] {
+            assert_eq!(
+                s.with_override("faults.kind", word).unwrap().faults.kind,
+                kind
+            );
+        }
+        // A number key still refuses a word.
+        assert!(s.with_override("filter.particles", "nan").is_err());
+    }
 
     #[test]
     fn default_round_trips_and_validates() {
