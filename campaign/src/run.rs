@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use updraft_interfaces::{
-    GuidanceMode, NavState, Scenario, ThermalEstimate, ThermalEstimator, stats, streams,
+    Component, EnergyRate, GuidanceMode, NavState, Scenario, ThermalEstimate, Tick, stats, streams,
 };
 use updraft_models::draw::resolve_draw;
 use updraft_pipeline::{RunRecord, RunSummary};
@@ -345,35 +345,36 @@ fn fly_closed_loops(
     Ok(rows)
 }
 
-/// Feeds the flight's measurements to a fresh estimator exactly as the pipeline feeds
-/// its filter: each tick's `EnergyRate` with the `NavState` of the same tick.
+/// Feeds the flight's measurements to a new estimator core exactly as the pipeline
+/// feeds its own: at every tick, that tick's `EnergyRate` (if any) with its `NavState`,
+/// so the core's gap resets and a `faults.kind = "restart"` apply to it too.
 fn replay(
     spec: Estimator,
     sc: &Scenario,
     record: &RunRecord,
     nav_by_tick: &BTreeMap<u64, &NavState>,
 ) -> Vec<ThermalEstimate> {
-    let mut est = build_estimator(spec, sc);
+    let mut own = sc.clone();
+    own.filter.kind = spec.kind();
+    if let Some(n) = spec.particles() {
+        own.filter.particles = n;
+    }
+    let mut est: updraft_estimators::Estimator = updraft_interfaces::component::build(&own);
+    let energy_by_tick: BTreeMap<u64, &EnergyRate> =
+        record.energies.iter().map(|e| (e.header.tick, e)).collect();
     let mut estimates = Vec::with_capacity(record.estimates.len() + 16);
-    for e in &record.energies {
-        if let Some(n) = nav_by_tick.get(&e.header.tick)
-            && let Some(out) = est.handle(e, n)
-        {
+    for t in &record.truths {
+        let tick = Tick {
+            index: t.header.tick,
+            sim_time_ns: t.header.sim_time_ns,
+        };
+        let energy = energy_by_tick.get(&tick.index).copied();
+        let nav = nav_by_tick.get(&tick.index).copied();
+        if let Some(out) = est.step(tick, (energy, nav)) {
             estimates.push(out);
         }
     }
     estimates
-}
-
-/// The estimator `spec` for `scenario`: the scenario's filter settings with the spec's
-/// kind and particle count, built by the one registry.
-fn build_estimator(spec: Estimator, scenario: &Scenario) -> Box<dyn ThermalEstimator> {
-    let mut sc = scenario.clone();
-    sc.filter.kind = spec.kind();
-    if let Some(n) = spec.particles() {
-        sc.filter.particles = n;
-    }
-    updraft_estimators::build(&sc)
 }
 
 fn row_from_summary(
@@ -454,6 +455,17 @@ mod tests {
         };
         let replayed = replay(spec, &sc, &record, &navs);
         assert_eq!(replayed.len(), 301);
+        assert_eq!(wall_time_free(&replayed), wall_time_free(&record.estimates));
+        // With an estimator crash and restart (a window of 5 s at 20 s) as well: the
+        // replay's core is down, then a new one, as the pipeline's.
+        let mut sc = sc;
+        sc.faults.kind = updraft_interfaces::FaultKind::Restart;
+        sc.faults.start_s = 20.0;
+        let record = updraft_pipeline::run(&sc).unwrap();
+        let navs: BTreeMap<u64, &NavState> =
+            record.navs.iter().map(|n| (n.header.tick, n)).collect();
+        let replayed = replay(spec, &sc, &record, &navs);
+        assert_eq!(replayed.len(), 301 - 25);
         assert_eq!(wall_time_free(&replayed), wall_time_free(&record.estimates));
     }
 
