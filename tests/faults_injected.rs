@@ -202,9 +202,10 @@ fn a_restarted_estimator_reconverges() {
     );
 }
 
-#[test]
-fn a_realtime_estimator_crash_is_restarted_and_publishes_again() {
-    let sc = scenario("restart-rt", "kind = \"restart\"\nduration_s = 1.0\n");
+/// `updraft run --clock realtime` of a 6 s flight with `faults` at 2 s (the file's
+/// fault at 60 s moved); its output and its flight log.
+fn realtime_run(name: &str, faults: &str) -> (std::process::Output, std::path::PathBuf) {
+    let sc = scenario(name, faults);
     let text = std::fs::read_to_string(&sc)
         .unwrap()
         .replace(
@@ -213,7 +214,7 @@ fn a_realtime_estimator_crash_is_restarted_and_publishes_again() {
         )
         .replace("start_s = 60", "start_s = 2");
     std::fs::write(&sc, text).unwrap();
-    let out = scratch("restart-rt.mcap");
+    let out = scratch(&format!("{name}.mcap"));
     let run = updraft(&[
         "run",
         "--scenario",
@@ -221,10 +222,16 @@ fn a_realtime_estimator_crash_is_restarted_and_publishes_again() {
         "--clock",
         "realtime",
         "--bus",
-        &bus("restart-rt"),
+        &bus(name),
         "--out",
         out.to_str().unwrap(),
     ]);
+    (run, out)
+}
+
+#[test]
+fn a_realtime_estimator_crash_is_restarted_and_publishes_again() {
+    let (run, out) = realtime_run("restart-rt", "kind = \"restart\"\nduration_s = 1.0\n");
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stderr}");
     assert!(stderr.contains("restarted it (pid "), "{stderr}");
@@ -275,28 +282,8 @@ fn a_restarted_process_outside_a_restart_run_is_refused() {
 
 #[test]
 fn a_realtime_hang_makes_ticks_late_and_loses_no_estimate() {
-    let sc = scenario("hang-rt", "kind = \"hang\"\nduration_s = 1.0\n");
+    let (run, out) = realtime_run("hang-rt", "kind = \"hang\"\nduration_s = 1.0\n");
     // The file's fault at 60 s: moved to 2 s of a 6 s realtime flight.
-    let text = std::fs::read_to_string(&sc)
-        .unwrap()
-        .replace(
-            "duration_s = 120\nsteady_state_start_s = 30",
-            "duration_s = 6\nsteady_state_start_s = 1",
-        )
-        .replace("start_s = 60", "start_s = 2");
-    std::fs::write(&sc, text).unwrap();
-    let out = scratch("hang-rt.mcap");
-    let run = updraft(&[
-        "run",
-        "--scenario",
-        sc.to_str().unwrap(),
-        "--clock",
-        "realtime",
-        "--bus",
-        &bus("hang-rt"),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(
         stderr.contains("thermal-estimator: fault injected: hanging for 1.0 s"),

@@ -388,18 +388,20 @@ mod tests {
         (tick, energy, nav)
     }
 
+    /// The estimates of `est` over the level flight's `ticks`.
+    fn run(est: &mut Estimator, ticks: std::ops::Range<u64>) -> Vec<ThermalEstimate> {
+        ticks
+            .filter_map(|k| {
+                let (tick, e, n) = level_flight(k);
+                est.step(tick, (Some(&e), Some(&n)))
+            })
+            .collect()
+    }
+
     #[test]
     fn a_gap_longer_than_reset_gap_starts_the_estimator_afresh() {
         let mut s = Scenario::default();
         s.filter.kind = EstimatorKind::Ekf;
-        let run = |est: &mut Estimator, ticks: std::ops::Range<u64>| -> Vec<ThermalEstimate> {
-            ticks
-                .filter_map(|k| {
-                    let (tick, e, n) = level_flight(k);
-                    est.step(tick, (Some(&e), Some(&n)))
-                })
-                .collect()
-        };
         // 10 s, a 40 s gap (> the default 30 s), 10 s.
         let mut est = Estimator::from_scenario(&s).unwrap();
         let before = run(&mut est, 0..500);
@@ -431,14 +433,6 @@ mod tests {
         s.faults.kind = updraft_interfaces::FaultKind::Restart;
         s.faults.start_s = 4.0;
         s.faults.duration_s = 2.0;
-        let run = |est: &mut Estimator, ticks: std::ops::Range<u64>| -> Vec<ThermalEstimate> {
-            ticks
-                .filter_map(|k| {
-                    let (tick, e, n) = level_flight(k);
-                    est.step(tick, (Some(&e), Some(&n)))
-                })
-                .collect()
-        };
         // 50 Hz: down at ticks 200..300, a new core from 300.
         let mut sim = Estimator::from_scenario(&s).unwrap();
         let before = run(&mut sim, 0..200);
