@@ -718,7 +718,7 @@ pub fn summarize(
 
 /// The summary from streams of messages, each in time order (estimates by their sim
 /// time, energy rates by their source time): the one implementation behind
-/// [`summarize`]. It holds the latest truth and running figures ([`Scores`]), never
+/// [`summarize`]. It holds the latest truth and running figures (`Scores`), never
 /// the messages: a log file is summarised in memory that does not grow with the
 /// flight.
 /// `nav_count` is only counted.
