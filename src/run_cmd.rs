@@ -533,12 +533,17 @@ fn supervise(
                 .unwrap_or(0.0);
         }
         for (id, status) in children.poll() {
-            // The injected crash of `faults.kind = "restart"`: a new process.
-            if id == ComponentId::ThermalEstimator
+            let injected = id == ComponentId::ThermalEstimator
                 && status.code() == Some(EXIT_INJECTED_CRASH)
-                && stopping_since.is_none()
-                && restarts < crashes
-            {
+                && restarts < crashes;
+            // The injected crash of `faults.kind = "restart"`, the run already over
+            // (realtime: the plant does not wait for a new process): nothing to do.
+            if injected && figures.end_reason.is_some() {
+                restarts += 1;
+                continue;
+            }
+            // The injected crash during the run: a new process.
+            if injected && stopping_since.is_none() {
                 restarts += 1;
                 match spawn(id, args, scenario_file, loopback_port, restarts) {
                     Ok(child) => {
@@ -625,6 +630,7 @@ fn supervise(
             && interrupted.is_none()
             && failures.iter().all(|f| !f.starts_with(id.name()))
             && !(stopping_since.is_some() && s.code() == Some(i32::from(EXIT_STOPPED)))
+            && !(crashes > 0 && s.code() == Some(EXIT_INJECTED_CRASH))
         {
             failures.push(format!("{id} failed: {}", describe(s)));
         }
