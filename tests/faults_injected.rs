@@ -255,6 +255,40 @@ fn a_realtime_estimator_crash_is_restarted_and_publishes_again() {
 }
 
 #[test]
+fn a_crash_in_the_runs_last_window_still_ends_the_run_cleanly() {
+    // The window opens 0.1 s before the end and outlasts the run: the new process has
+    // no tick to handle. Lockstep waits for it before the final ack; realtime does not.
+    for clock in ["lockstep", "realtime"] {
+        let name = format!("restart-end-{clock}");
+        let sc = scratch(&format!("{name}.toml"));
+        std::fs::write(
+            &sc,
+            "duration_s = 4\nsteady_state_start_s = 1\n[faults]\nkind = \"restart\"\n\
+             start_s = 3.9\nduration_s = 1\n",
+        )
+        .unwrap();
+        let out = scratch(&format!("{name}.mcap"));
+        let run = updraft(&[
+            "run",
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--clock",
+            clock,
+            "--bus",
+            &bus(&name),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(stderr.contains("crashing at tick 195 (3.90 s)"), "{stderr}");
+        assert!(!stderr.contains("error:"), "{clock}: {stderr}");
+        let log = FlightLog::open(&out).unwrap();
+        assert!(log.is_complete(), "{clock}");
+        assert_eq!(log.losses().unwrap().total().lost, 0, "{clock}");
+    }
+}
+
+#[test]
 fn a_restarted_process_outside_a_restart_run_is_refused() {
     let sc = scenario("restarted-bad", "kind = \"nan\"\n");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_updraft"))
