@@ -207,6 +207,16 @@ pub fn load_replay(
     vario_lag_s: f64,
     scenario: &Scenario,
 ) -> Result<(Flight, Replay, GeoReference), Error> {
+    if scenario.faults.enabled() {
+        // A replayed flight's data are the log's own; no sensor bridge alters them, and
+        // its ticks are fixes, not the fault windows' plant ticks.
+        return Err(format!(
+            "faults.kind = {}: fault injection is for simulated flights, not a replay \
+             (leave [faults] out of the scenario)",
+            scenario.faults.kind.name()
+        )
+        .into());
+    }
     let flight =
         igc::read_file(file, &Limits::default()).map_err(|e| format!("{}: {e}", file.display()))?;
     let polar = choose_polar(polar, &flight, scenario)?;

@@ -173,6 +173,26 @@ fn bad_input_is_a_named_error() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("unknown polar `glider-x`"), "{err}");
+    // Faults are for simulated flights: refused by name, in-process and on the bench.
+    let faulty = dir.join("faulty.toml");
+    std::fs::write(&faulty, "[faults]\nkind = \"restart\"\n").unwrap();
+    let flight = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/igc/olsztyn.igc");
+    for cmd in [&["replay", flight][..], &["run", "--replay", flight][..]] {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_updraft"))
+            .args(cmd)
+            .arg("--scenario")
+            .arg(&faulty)
+            .arg("--out")
+            .arg(dir.join("f.mcap"))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{cmd:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("faults.kind = restart: fault injection is for simulated flights"),
+            "{cmd:?}: {err}"
+        );
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
