@@ -19,7 +19,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use std::cell::{Cell, RefCell};
 use updraft_interfaces::{
     Particle, ParticleCloudHeader, TickAck, Topic, TopicCounts, ZeroCopySend, service_name,
     tick_ack_topic, validate_bus, wake_topic,
@@ -269,11 +271,7 @@ impl Bus {
         })
     }
 
-    fn wake_service(
-        &self,
-        of: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, RuntimeError>
-    {
+    fn wake_service(&self, of: &str) -> Result<EventFactory<ipc::Service>, RuntimeError> {
         self.node
             .service_builder(&self.name(&wake_topic(of))?)
             .event()
@@ -296,14 +294,16 @@ impl Bus {
 
     /// A notifier that wakes process `of`.
     pub fn waker(&self, of: &str) -> Result<Waker, RuntimeError> {
-        let notifier = self
-            .wake_service(of)?
+        let service = self.wake_service(of)?;
+        let notifier = service
             .notifier_builder()
             .create()
             .map_err(|e| ipc_err(format!("cannot create a notifier for {of}"), e))?;
         Ok(Waker {
-            notifier,
+            notifier: RefCell::new(notifier),
+            service,
             of: of.to_string(),
+            misses: Cell::new(0),
         })
     }
 }
@@ -558,17 +558,47 @@ pub struct Wake {
 
 /// Wakes one other process.
 pub struct Waker {
-    notifier: Notifier<ipc::Service>,
+    notifier: RefCell<Notifier<ipc::Service>>,
+    service: EventFactory<ipc::Service>,
     of: String,
+    /// Notifications in a row that reached no listener.
+    misses: Cell<u64>,
 }
 
 impl Waker {
     /// Wakes the process with event `id` (see [`wake_id`]).
+    ///
+    /// A notification that reaches no listener is retried with a new notifier at the
+    /// 1st, 2nd, 4th, 8th, … miss in a row: iceoryx2 connects a notifier to the
+    /// listeners when it is created and when the service's listener list changes,
+    /// and does not retry a connection that failed, so a notifier can stay deaf to a
+    /// listener that exists (seen when a process is restarted while the others run).
     pub fn notify(&self, id: usize) -> Result<(), RuntimeError> {
-        self.notifier
-            .notify_with_custom_event_id(EventId::new(id))
-            .map(|_| ())
-            .map_err(|e| ipc_err(format!("cannot wake {}", self.of), e))
+        let event = EventId::new(id);
+        let send = |n: &Notifier<ipc::Service>| {
+            n.notify_with_custom_event_id(event)
+                .map_err(|e| ipc_err(format!("cannot wake {}", self.of), e))
+        };
+        if send(&self.notifier.borrow())? > 0 {
+            self.misses.set(0);
+            return Ok(());
+        }
+        let misses = self.misses.get() + 1;
+        self.misses.set(misses);
+        if misses.is_power_of_two()
+            && let Ok(fresh) = self.service.notifier_builder().create()
+        {
+            *self.notifier.borrow_mut() = fresh;
+            if send(&self.notifier.borrow())? > 0 {
+                self.misses.set(0);
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the last notification reached a listener.
+    pub fn reached_last(&self) -> bool {
+        self.misses.get() == 0
     }
 
     /// Whom this wakes.

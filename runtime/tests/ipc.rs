@@ -128,3 +128,29 @@ fn a_peer_with_another_interface_version_is_refused() {
     // The matching version still attaches.
     assert!(b.subscriber::<PlantTruth>(Topic::PlantTruth).is_ok());
 }
+
+#[test]
+fn a_waker_reaches_the_listener_of_a_restarted_process() {
+    let bus = unique_bus("rewake");
+    let waker_bus = Bus::open_sibling(&bus, "waker").unwrap();
+    let w = waker_bus.waker("target").unwrap();
+    // No process there yet: nothing reached, and no error.
+    w.notify(wake_id::DATA).unwrap();
+    assert!(!w.reached_last());
+    let first = Bus::open_sibling(&bus, "target").unwrap();
+    let listener = first.wake_listener("target").unwrap();
+    w.notify(wake_id::DATA).unwrap();
+    assert!(w.reached_last());
+    // The process goes away and a new one takes its place.
+    drop(listener);
+    drop(first);
+    w.notify(wake_id::DATA).unwrap();
+    assert!(!w.reached_last());
+    let second = Bus::open_sibling(&bus, "target").unwrap();
+    let _listener = second.wake_listener("target").unwrap();
+    w.notify(wake_id::DATA).unwrap();
+    assert!(
+        w.reached_last(),
+        "the waker reaches the new process's listener"
+    );
+}
