@@ -569,10 +569,10 @@ impl Waker {
     /// Wakes the process with event `id` (see [`wake_id`]).
     ///
     /// A notification that reaches no listener is retried with a new notifier at the
-    /// 1st, 2nd, 4th, 8th, … miss in a row: iceoryx2 connects a notifier to the
+    /// 1st, 2nd, 4th, 8th, … miss in a row: iceoryx2 (0.10) connects a notifier to the
     /// listeners when it is created and when the service's listener list changes,
-    /// and does not retry a connection that failed, so a notifier can stay deaf to a
-    /// listener that exists (seen when a process is restarted while the others run).
+    /// and drops a connection that failed to open (an interrupt, an internal error)
+    /// without retrying it, so a notifier can stay deaf to a listener that exists.
     pub fn notify(&self, id: usize) -> Result<(), RuntimeError> {
         let event = EventId::new(id);
         let send = |n: &Notifier<ipc::Service>| {

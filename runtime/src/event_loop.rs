@@ -19,6 +19,7 @@ use std::sync::Once;
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
@@ -202,7 +203,7 @@ impl EventLoop {
             .chain(&self.extra)
             .map(|w| &w.listener)
             .collect();
-        let guards = listeners
+        let _guards = listeners
             .iter()
             .map(|l| waitset.attach_notification(*l))
             .collect::<Result<Vec<_>, _>>()
@@ -220,36 +221,23 @@ impl EventLoop {
             if let Some(sig) = Signal::take() {
                 return Ok(Exit::Signal(sig));
             }
+            let r = waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+                .map_err(|e| RuntimeError::Ipc(format!("WaitSet wait failed: {e:?}")))?;
+            // Whatever woke the wait (a notification, the deadline, a signal), take what
+            // every listener holds, each until a take finds nothing (see `settle`).
             let mut notified = false;
             let mut ready = false;
             let mut shutdown = false;
-            let mut listen_err = None;
-            let r = waitset
-                .wait_and_process_once_with_timeout(
-                    |id| {
-                        for (g, l) in guards.iter().zip(&listeners) {
-                            // Consume every pending notification, or the WaitSet
-                            // would report the listener ready again at once.
-                            if id.has_event_from(g)
-                                && let Err(e) = l.try_wait(|ev| {
-                                    notified = true;
-                                    match ev.id.as_value() {
-                                        wake_id::READY => ready = true,
-                                        wake_id::SHUTDOWN => shutdown = true,
-                                        _ => {}
-                                    }
-                                })
-                            {
-                                listen_err = Some(e);
-                            }
-                        }
-                        CallbackProgression::Continue
-                    },
-                    timeout,
-                )
-                .map_err(|e| RuntimeError::Ipc(format!("WaitSet wait failed: {e:?}")))?;
-            if let Some(e) = listen_err {
-                return Err(RuntimeError::Ipc(format!("listener wait failed: {e:?}")));
+            for l in &listeners {
+                settle(l, |id| {
+                    notified = true;
+                    match id {
+                        wake_id::READY => ready = true,
+                        wake_id::SHUTDOWN => shutdown = true,
+                        _ => {}
+                    }
+                })?;
             }
             match r {
                 WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => {
@@ -277,6 +265,36 @@ impl EventLoop {
             flow = step(wakeup)?;
         }
     }
+}
+
+/// Most takes in a row [`settle`] makes: beyond it, notifiers that never pause are
+/// waking this process anyway, and the next wait returns at once.
+const MAX_TAKES: usize = 16;
+
+/// Takes every pending notification of `listener`, calling `on_event` with each event
+/// id, and repeats until a take finds none.
+///
+/// Why repeat: iceoryx2 (0.10) skips the datagram of a notification while the
+/// listener's state says "notified", and a listener resets that state before it
+/// empties its socket. A notifier that sends between the two leaves the state at
+/// "notified" with no datagram queued: every later notification of every notifier is
+/// then skipped and the process would wake only at its watchdog. A take resets the
+/// state; one that finds no event shows no notifier slipped in meanwhile (a notifier
+/// sets its event before its datagram), so a take that finds nothing leaves the
+/// listener able to wake.
+fn settle(
+    listener: &Listener<ipc::Service>,
+    mut on_event: impl FnMut(usize),
+) -> Result<(), RuntimeError> {
+    for _ in 0..MAX_TAKES {
+        let n = listener
+            .try_wait(|ev| on_event(ev.id.as_value()))
+            .map_err(|e| RuntimeError::Ipc(format!("listener wait failed: {e:?}")))?;
+        if n == 0 {
+            break;
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
