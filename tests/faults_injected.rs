@@ -23,20 +23,24 @@ fn scenario(name: &str, faults: &str) -> std::path::PathBuf {
     p
 }
 
+/// `updraft run` of scenario file `sc` on its own bus, writing `<name>.mcap`, with
+/// `extra` arguments; its output and the flight log's path.
+fn bench(
+    name: &str,
+    sc: &std::path::Path,
+    extra: &[&str],
+) -> (std::process::Output, std::path::PathBuf) {
+    let out = scratch(&format!("{name}.mcap"));
+    let (sc, bus, o) = (sc.to_str().unwrap(), bus(name), out.to_str().unwrap());
+    let mut args = vec!["run", "--scenario", sc, "--bus", &bus, "--out", o];
+    args.extend_from_slice(extra);
+    (updraft(&args), out)
+}
+
 /// The bench's run summary (JSON), its stderr, and the sim's summary of the same file.
 fn bench_and_sim(name: &str, faults: &str) -> (Value, String, Value) {
     let sc = scenario(name, faults);
-    let out = scratch(&format!("{name}.mcap"));
-    let run = updraft(&[
-        "run",
-        "--scenario",
-        sc.to_str().unwrap(),
-        "--bus",
-        &bus(name),
-        "--out",
-        out.to_str().unwrap(),
-        "--json",
-    ]);
+    let (run, out) = bench(name, &sc, &["--json"]);
     let log = FlightLog::open(&out).unwrap();
     assert!(log.is_complete());
     assert_eq!(log.losses().unwrap().total().lost, 0, "no message lost");
@@ -214,19 +218,7 @@ fn realtime_run(name: &str, faults: &str) -> (std::process::Output, std::path::P
         )
         .replace("start_s = 60", "start_s = 2");
     std::fs::write(&sc, text).unwrap();
-    let out = scratch(&format!("{name}.mcap"));
-    let run = updraft(&[
-        "run",
-        "--scenario",
-        sc.to_str().unwrap(),
-        "--clock",
-        "realtime",
-        "--bus",
-        &bus(name),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    (run, out)
+    bench(name, &sc, &["--clock", "realtime"])
 }
 
 #[test]
@@ -267,18 +259,7 @@ fn a_crash_in_the_runs_last_window_still_ends_the_run_cleanly() {
              start_s = 3.9\nduration_s = 1\n",
         )
         .unwrap();
-        let out = scratch(&format!("{name}.mcap"));
-        let run = updraft(&[
-            "run",
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--clock",
-            clock,
-            "--bus",
-            &bus(&name),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let (run, out) = bench(&name, &sc, &["--clock", clock]);
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(stderr.contains("crashing at tick 195 (3.90 s)"), "{stderr}");
         assert!(!stderr.contains("error:"), "{clock}: {stderr}");
