@@ -58,13 +58,61 @@ pub fn deliveries(log: &FlightLog, ticks: u64, processes: &[ComponentId]) -> Vec
         .collect()
 }
 
-/// The last Health of each component in the log.
+/// Each component's Health at the end of the log, over all its processes: a Health
+/// whose sequence number does not follow the last one is a new process (a restarted
+/// estimator), which counts from 0, so the counts of the process before are added.
 pub fn last_health(log: &FlightLog) -> BTreeMap<u32, Health> {
-    let mut last = BTreeMap::new();
-    for h in log.messages::<Health>().filter_map(Result::ok) {
-        last.insert(h.msg.component, h.msg);
+    fold_health(
+        log.messages::<Health>()
+            .filter_map(Result::ok)
+            .map(|h| h.msg),
+    )
+}
+
+/// [`last_health`] of a sequence of Health messages.
+fn fold_health(messages: impl IntoIterator<Item = Health>) -> BTreeMap<u32, Health> {
+    // Per component: the summed counts of its earlier processes, and its last Health.
+    let mut folded: BTreeMap<u32, (Health, Health)> = BTreeMap::new();
+    for h in messages {
+        match folded.get_mut(&h.component) {
+            None => {
+                let zero = Health {
+                    header: h.header,
+                    component: h.component,
+                    state: h.state,
+                    ..Health::default()
+                };
+                folded.insert(h.component, (zero, h));
+            }
+            Some((before, last)) => {
+                if h.header.seq <= last.header.seq {
+                    add_counts(before, last);
+                }
+                *last = h;
+            }
+        }
     }
-    last
+    folded
+        .into_iter()
+        .map(|(c, (mut before, last))| {
+            add_counts(&mut before, &last);
+            before.header = last.header;
+            before.state = last.state;
+            (c, before)
+        })
+        .collect()
+}
+
+/// Adds `h`'s counts to `sum`'s.
+fn add_counts(sum: &mut Health, h: &Health) {
+    sum.ticks_handled += h.ticks_handled;
+    sum.rejected_inputs += h.rejected_inputs;
+    sum.late_inputs += h.late_inputs;
+    sum.missing_inputs += h.missing_inputs;
+    sum.clock_refusals += h.clock_refusals;
+    sum.implausible_inputs += h.implausible_inputs;
+    sum.faults_injected += h.faults_injected;
+    sum.restarts += h.restarts;
 }
 
 /// The summary's Health lines: one per component that counted a rejected, late or
@@ -248,6 +296,47 @@ mod tests {
             health_lines(&h),
             ["sim-plant: 401 ticks handled, 396 inputs missing, 5 late, 0 rejected"]
         );
+    }
+
+    #[test]
+    fn a_restarted_process_adds_its_counts_to_its_predecessors() {
+        let est = ComponentId::ThermalEstimator.code();
+        let plant = ComponentId::SimPlant.code();
+        let health = |component, seq, ticks, rejected, crashes| Health {
+            header: updraft_interfaces::Header {
+                seq,
+                ..Default::default()
+            },
+            component,
+            ticks_handled: ticks,
+            rejected_inputs: rejected,
+            faults_injected: crashes,
+            restarts: crashes,
+            ..Health::default()
+        };
+        let folded = fold_health([
+            health(est, 0, 10, 1, 0),
+            health(plant, 0, 10, 0, 0),
+            health(est, 1, 30, 2, 0),
+            // The estimator's second process (its seq starts over), then its third.
+            health(est, 0, 5, 0, 1),
+            health(plant, 1, 60, 0, 0),
+            health(est, 1, 20, 4, 1),
+            health(est, 0, 7, 1, 1),
+        ]);
+        let e = folded[&est];
+        assert_eq!(
+            (
+                e.ticks_handled,
+                e.rejected_inputs,
+                e.faults_injected,
+                e.restarts
+            ),
+            (30 + 20 + 7, 2 + 4 + 1, 2, 2)
+        );
+        assert_eq!(e.header.seq, 0, "the last message's header");
+        let p = folded[&plant];
+        assert_eq!(p.ticks_handled, 60, "one process: its last counts");
     }
 
     #[test]

@@ -204,6 +204,12 @@ fn a_restarted_estimator_reconverges() {
         stderr.contains("restarted after crash 1: handling the ticks from 3250"),
         "{stderr}"
     );
+    // Health over both processes: the first handled ticks 0-2999, the second the
+    // ticks from 3250 (the summary's line adds them up).
+    assert!(
+        stderr.contains("thermal-estimator: 5750 ticks handled, 0 inputs missing"),
+        "{stderr}"
+    );
 }
 
 /// `updraft run --clock realtime` of a 6 s flight with `faults` at 2 s (the file's

@@ -33,6 +33,9 @@ struct EstimatorStage {
     reset_gap_s: f64,
     /// `faults.kind = "restart"`: the ticks this process crashes at.
     crashes: Option<updraft_interfaces::RestartPlan>,
+    /// This process took over from one that crashed (`--restarted`). Its Health counts
+    /// are its own, that crash included; the log's reader adds the processes up.
+    restarted: bool,
 }
 
 impl Stage for EstimatorStage {
@@ -108,8 +111,8 @@ impl Stage for EstimatorStage {
 
     fn fault_counts(&self) -> updraft_runtime::shell::FaultCounts {
         updraft_runtime::shell::FaultCounts {
-            faults_injected: self.core.fault_restarts(),
-            restarts: self.core.fault_restarts() + self.core.gap_resets(),
+            faults_injected: u64::from(self.restarted),
+            restarts: u64::from(self.restarted) + self.core.gap_resets(),
             ..Default::default()
         }
     }
@@ -170,6 +173,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         cloud: Vec::with_capacity(cfg.cloud_particles),
         reset_gap_s: s.filter.reset_gap_s,
         crashes: updraft_interfaces::RestartPlan::of(s),
+        restarted: cfg.restarted > 0,
     };
     run_stage(shell, &mut stage)
 }
