@@ -810,6 +810,12 @@ pub struct FilterConfig {
     /// What `alpha_slow`, `alpha_fast` and the trust's innovation average count.
     /// Default `update`.
     pub rate_basis: RateBasis,
+    /// RPF/RAPF: keep each `zi`, `w*` move (the regularization jitter's, which carries
+    /// the walk) with the Gamma priors' ratio (Metropolis), so where the measurements
+    /// are silent the cloud forgets towards the prior instead of diffusing without
+    /// bound. PF/APF always walk freely. Default false: it lifts the climatology's lock
+    /// but slows some first locks and costs the soaring loop (`docs/RESULTS.md`).
+    pub prior_invariant_walk: bool,
 }
 
 impl FilterConfig {
@@ -850,6 +856,7 @@ impl Default for FilterConfig {
             drift_prior: DriftPrior::Uniform,
             drift_prior_sigma_mps: 1.0,
             rate_basis: RateBasis::Update,
+            prior_invariant_walk: false,
         }
     }
 }

@@ -21,8 +21,11 @@
 //!    `[uT, vT] += ε`, `ε ~ N(0, (δdrift²/2) (Δt/T) I₂)` (`T` = the update period: `δ` is
 //!    per update, scaled if updates were skipped), speed capped at 6 m/s by scaling;
 //!    `zi += N(0, δzi² Δt/T)`, `w* += N(0, δw*² Δt/T)`, both kept above [`ZI_FLOOR_M`],
-//!    [`WSTAR_FLOOR_MPS`] by reflection. **Change of noise model** (for speed): MODEL.md's
-//!    drift noise is `|ε| ~ N(0, δdrift²)` along a uniformly random direction; this
+//!    [`WSTAR_FLOOR_MPS`] by reflection. RPF/RAPF keep each particle's `zi`, `w*` move
+//!    by the Metropolis test against the Gamma priors where
+//!    `filter.prior_invariant_walk` is set ([`crate::prior_walk`]; off by default), so
+//!    the walk's stationary law is the prior. **Change of noise model** (for speed):
+//!    MODEL.md's drift noise is `|ε| ~ N(0, δdrift²)` along a uniformly random direction; this
 //!    isotropic Gaussian has the same covariance `δdrift²/2 · I₂` (a Rayleigh instead of
 //!    a half-normal magnitude) and costs two normals instead of three plus a square root.
 //!    For RPF/RAPF the drift noise is **fused** into this update's regularization jitter
@@ -67,9 +70,11 @@
 //! 6. RPF/RAPF: **regularize** with `h = G · hopt` and the Cholesky factor of the
 //!    covariance of step 4 ([`crate::regularize`]), fused with the drift noise (step
 //!    2, [`crate::regularize::fused_factor`]); drift speed, `zi`, `w*` are then kept in
-//!    range as in step 2. The normals come in bulk from [`crate::gauss`]. Steps 5 and 6
-//!    are one pass ([`crate::regularize::resample_jitter`]: each copy is gathered from
-//!    the weighted set and jittered on the way).
+//!    range as in step 2 and the jitter's `zi`, `w*` move passes step 2's prior test,
+//!    if set (a rejected copy keeps its parent's `zi`, `w*`). The normals come in bulk
+//!    from [`crate::gauss`]. Steps 5 and 6 are one pass
+//!    ([`crate::regularize::resample_jitter`]: each copy is gathered from the weighted
+//!    set and jittered on the way).
 //! 7. APF/RAPF: **inject**: each particle is replaced by a newly generated one with
 //!    probability `max(0, 1 − w_fast / w_slow)` (independently; drawn as geometric gaps
 //!    between replaced particles, the same law at `N p + 1` draws), where `w_slow`, `w_fast` are the
@@ -141,6 +146,7 @@ use updraft_models::updraft::UpdraftModel;
 use crate::batch::{self, BellTable};
 use crate::gauss::Gauss;
 use crate::observation::{Aircraft, particle_observation, to_models};
+use crate::prior_walk::{GammaLog, PriorTest, SERIES_T_MAX, keep_log_ratio};
 use crate::regularize::{self, NX};
 use crate::resample;
 
@@ -266,6 +272,8 @@ pub struct ThermalFilter {
     drift_prior: DriftPrior,
     drift_prior_sigma_mps: f64,
     rate_basis: RateBasis,
+    /// The Metropolis test of every `zi`, `w*` move (`filter.prior_invariant_walk`).
+    prior_test: Option<PriorTest>,
     /// The on-board wind average (north, east, m/s) and the time of its last sample,
     /// ns (`drift_prior = "wind"` only).
     wind_ne_mps: [f64; 2],
@@ -372,8 +380,16 @@ impl ThermalFilter {
         let update_hz = positive_or(config.update_hz, d.update_hz);
         let period_ns = ((1.0e9 / update_hz).round() as u64).max(1);
         let max_drift_mps = positive_or(config.max_drift_mps, d.max_drift_mps);
-        let gamma = |mean: f64, shape: f64, dm: f64, ds: f64| {
-            let (mean, shape) = (positive_or(mean, dm), positive_or(shape, ds));
+        // The priors' mean and shape, a non-positive one replaced by the default's.
+        let zi_ms = (
+            positive_or(config.zi_mean_m, d.zi_mean_m),
+            positive_or(config.zi_gamma_shape, d.zi_gamma_shape),
+        );
+        let ws_ms = (
+            positive_or(config.wstar_mean_mps, d.wstar_mean_mps),
+            positive_or(config.wstar_gamma_shape, d.wstar_gamma_shape),
+        );
+        let gamma = |(mean, shape): (f64, f64), dm: f64, ds: f64| {
             Gamma::new(shape, mean / shape)
                 .unwrap_or_else(|_| Gamma::new(ds, dm / ds).expect("default prior is valid"))
         };
@@ -397,18 +413,14 @@ impl ThermalFilter {
             noise_scale: config.noise_scale,
             adaptive_noise: config.adaptive_noise,
             generation_radius_m: positive_or(config.generation_radius_m, d.generation_radius_m),
-            zi_prior: gamma(
-                config.zi_mean_m,
-                config.zi_gamma_shape,
-                d.zi_mean_m,
-                d.zi_gamma_shape,
-            ),
-            wstar_prior: gamma(
-                config.wstar_mean_mps,
-                config.wstar_gamma_shape,
-                d.wstar_mean_mps,
-                d.wstar_gamma_shape,
-            ),
+            zi_prior: gamma(zi_ms, d.zi_mean_m, d.zi_gamma_shape),
+            wstar_prior: gamma(ws_ms, d.wstar_mean_mps, d.wstar_gamma_shape),
+            prior_test: (config.prior_invariant_walk && config.kind.is_regularized()).then(|| {
+                PriorTest {
+                    zi: GammaLog::new(zi_ms.0, zi_ms.1),
+                    wstar: GammaLog::new(ws_ms.0, ws_ms.1),
+                }
+            }),
             lock_trust: finite_or(config.lock_trust, d.lock_trust).clamp(0.0, 1.0),
             max_drift_mps,
             max_drift2: max_drift_mps * max_drift_mps,
@@ -639,8 +651,15 @@ impl ThermalFilter {
         if walk {
             let (ez, ew) = ewalk.split_at(n);
             for i in 0..n {
-                zi[i] = regularize::reflect_above(zi[i] + sz * ez[i], ZI_FLOOR_M);
-                ws[i] = regularize::reflect_above(ws[i] + sw * ew[i], WSTAR_FLOOR_MPS);
+                let z1 = regularize::reflect_above(zi[i] + sz * ez[i], ZI_FLOOR_M);
+                let w1 = regularize::reflect_above(ws[i] + sw * ew[i], WSTAR_FLOOR_MPS);
+                let keep = match &self.prior_test {
+                    None => true,
+                    Some(t) => t.keep(zi[i], ws[i], z1, w1, || self.rng.random()),
+                };
+                if keep {
+                    (zi[i], ws[i]) = (z1, w1);
+                }
             }
         }
         if fused {
@@ -854,6 +873,9 @@ impl ThermalFilter {
             let l = regularize::fused_factor(h, &d, q);
             self.resample_regularized(&l);
             self.walk_ahead_s = self.period_ns as f64 * 1e-9;
+            if let Some(t) = self.prior_test {
+                self.test_jitter(&t);
+            }
         } else {
             // Every column cut to n, so the index checks below are provably in range
             // and compile away.
@@ -953,6 +975,34 @@ impl ThermalFilter {
     fn regenerate_positions(&mut self, range: std::ops::Range<usize>, ax: f64, ay: f64) {
         for i in range {
             self.generate(i, ax, ay);
+        }
+    }
+
+    /// The prior test on each copy's `zi`, `w*` jitter (`q` holds the jittered copies,
+    /// `p` their parents, `idx` who is whose): a rejected move takes the parent's
+    /// `zi`, `w*` back. Two passes: every copy's log prior ratio by the branch-free
+    /// series (into `a` and `inv_sigma`, free once the moments are taken), then the
+    /// draws, with the exact ratio where a step was too large for the series.
+    fn test_jitter(&mut self, t: &PriorTest) {
+        let n = self.n;
+        let (pz, pw) = (&self.p.zi[..n], &self.p.ws[..n]);
+        let (qz, qw) = (&mut self.q.zi[..n], &mut self.q.ws[..n]);
+        let (lr, tmax) = (&mut self.a[..n], &mut self.inv_sigma[..n]);
+        let idx = &self.idx[..n];
+        for m in 0..n {
+            let j = (idx[m] as usize).min(n - 1);
+            (lr[m], tmax[m]) = t.log_ratio_series(qz[m], pz[j], qw[m], pw[j]);
+        }
+        for m in 0..n {
+            let j = (idx[m] as usize).min(n - 1);
+            let l = if tmax[m] <= SERIES_T_MAX {
+                lr[m]
+            } else {
+                t.log_ratio(qz[m], pz[j], qw[m], pw[j])
+            };
+            if !keep_log_ratio(l, || self.rng.random()) {
+                (qz[m], qw[m]) = (pz[j], pw[j]);
+            }
         }
     }
 

@@ -81,6 +81,7 @@ pub mod fastmath;
 pub mod filter;
 pub mod gauss;
 pub mod observation;
+pub mod prior_walk;
 pub mod regularize;
 pub mod resample;
 pub mod simd;

@@ -776,3 +776,41 @@ fn time_rate_basis_is_the_update_basis_at_the_update_rate_and_keeps_time_constan
     assert_eq!(a.len(), b.len());
     assert_ne!(a, b, "8 s apart, the bases differ");
 }
+
+/// A tight orbit inside the core (radius 25 m, the true zi 890 m): the measurements fix
+/// the centre updraft and say little of zi, so a free walk lets the regularized cloud's
+/// zi diffuse up to ≈ 4 800 m (a flatter, wider thermal fits the lap as well); the
+/// prior test holds it near 3 200 m. (The centre error is no better for it: 5 m free,
+/// 7–14 m tested over these seeds; `docs/RESULTS.md`.)
+#[test]
+fn the_prior_test_slows_the_run_away_of_zi_on_a_tight_orbit() {
+    let syn = SyntheticConfig {
+        thermal: updraft_models::ThermalState::new(0.0, 0.0, 890.0, 1.82),
+        path: updraft_thermal_rapf::synthetic::Path::Circle {
+            centre_x_m: 0.0,
+            centre_y_m: 0.0,
+            radius_m: 25.0,
+        },
+        start: [-25.0, 0.0, 300.0, std::f64::consts::FRAC_PI_2],
+        ..SyntheticConfig::stationary_circle()
+    };
+    for seed in [1, 2, 3] {
+        // The mean estimated zi over the last 50 s of 400 s.
+        let zi_end = |on: bool| {
+            let cfg = FilterConfig {
+                prior_invariant_walk: on,
+                ..config(EstimatorKind::Rapf, 600)
+            };
+            let out = run(&cfg, syn.clone(), seed, 400.0);
+            let tail = &out[out.len() - 250..];
+            tail.iter().map(|(e, _)| e.state_mean[4]).sum::<f64>() / tail.len() as f64
+        };
+        let (free, tested) = (zi_end(false), zi_end(true));
+        assert!(free > 4000.0, "seed {seed}: the free walk's zi {free:.0} m");
+        assert!(
+            tested < free - 1000.0,
+            "seed {seed}: {tested:.0} m against {free:.0} m"
+        );
+        assert!(tested > 890.0, "seed {seed}: {tested:.0} m");
+    }
+}
