@@ -33,9 +33,6 @@ struct EstimatorStage {
     reset_gap_s: f64,
     /// `faults.kind = "restart"`: the ticks this process crashes at.
     crashes: Option<updraft_interfaces::RestartPlan>,
-    /// This process took over from one that crashed (`--restarted`). Its Health counts
-    /// are its own, that crash included; the log's reader adds the processes up.
-    restarted: bool,
 }
 
 impl Stage for EstimatorStage {
@@ -110,9 +107,13 @@ impl Stage for EstimatorStage {
     }
 
     fn fault_counts(&self) -> updraft_runtime::shell::FaultCounts {
+        // A process that took over from a crashed one (its core is `after_crash`)
+        // counts that one crash: its Health counts are its own, and the log's reader
+        // adds the processes up.
+        let crash = self.core.fault_restarts().min(1);
         updraft_runtime::shell::FaultCounts {
-            faults_injected: u64::from(self.restarted),
-            restarts: u64::from(self.restarted) + self.core.gap_resets(),
+            faults_injected: crash,
+            restarts: crash + self.core.gap_resets(),
             ..Default::default()
         }
     }
@@ -173,7 +174,6 @@ pub fn run(cfg: &ProcessConfig) -> Result<Ending, RuntimeError> {
         cloud: Vec::with_capacity(cfg.cloud_particles),
         reset_gap_s: s.filter.reset_gap_s,
         crashes: updraft_interfaces::RestartPlan::of(s),
-        restarted: cfg.restarted > 0,
     };
     run_stage(shell, &mut stage)
 }
