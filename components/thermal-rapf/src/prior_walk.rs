@@ -39,7 +39,13 @@ impl GammaLog {
     /// `ln π(x1) − ln π(x0)`, both > 0.
     #[inline(always)]
     pub fn log_ratio(self, x1: f64, x0: f64) -> f64 {
-        self.k_minus_1 * ln_ratio(x1, x0) - (x1 - x0) * self.inv_scale
+        self.log_ratio_given(ln_ratio(x1, x0), x1, x0)
+    }
+
+    /// [`GammaLog::log_ratio`] given `ln (x1 / x0)`.
+    #[inline(always)]
+    fn log_ratio_given(self, ln_x1_x0: f64, x1: f64, x0: f64) -> f64 {
+        self.k_minus_1 * ln_x1_x0 - (x1 - x0) * self.inv_scale
     }
 }
 
@@ -103,8 +109,7 @@ impl PriorTest {
     pub fn log_ratio_series(&self, z1: f64, z0: f64, w1: f64, w0: f64) -> (f64, f64) {
         let (lz, tz) = ln_ratio_series(z1, z0);
         let (lw, tw) = ln_ratio_series(w1, w0);
-        let lr = self.zi.k_minus_1 * lz - (z1 - z0) * self.zi.inv_scale
-            + (self.wstar.k_minus_1 * lw - (w1 - w0) * self.wstar.inv_scale);
+        let lr = self.zi.log_ratio_given(lz, z1, z0) + self.wstar.log_ratio_given(lw, w1, w0);
         (lr, tz.abs().max(tw.abs()))
     }
 }
