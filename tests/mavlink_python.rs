@@ -1,7 +1,7 @@
 //! Companion-computer mode against a MAVLink implementation nobody here wrote:
 //! `pymavlink` plays the ArduPlane autopilot (`tests/python/mavlink_autopilot.py`).
 //!
-//! The direct bench records a 30 s flight; `updraft run --mavlink udpin:…
+//! The direct bench records a 60 s flight; `updraft run --mavlink udpin:…
 //! --mavlink-command` then runs the estimator and guidance against pymavlink, which
 //! sends that flight's telemetry at its real rate (50 Hz), with corrupt and foreign
 //! packets and a 5 s heartbeat gap, and decodes what comes back. Checked: the
@@ -12,7 +12,7 @@
 //!
 //! Needs `python3` with `pymavlink` and `mcap` (`python3 -m pip install pymavlink
 //! mcap`). Without them the test prints why and passes, unless
-//! `UPDRAFT_REQUIRE_PYTHON=1` (CI sets it) makes that a failure. It takes ≈ 35 s of
+//! `UPDRAFT_REQUIRE_PYTHON=1` (CI sets it) makes that a failure. It takes ≈ 65 s of
 //! wall time: the telemetry goes at its real rate.
 
 mod common;
@@ -27,7 +27,12 @@ use updraft_flight_recorder::FlightLog;
 use updraft_interfaces::{EnergyRate, Health, NavState, ThermalEstimate, component_code};
 
 const EXE: &str = env!("CARGO_BIN_EXE_updraft");
-const DURATION_S: f64 = 30.0;
+/// Long enough for the default flight's estimate to settle inside the thermal (seed 1:
+/// within 20 m from ≈ 42 s), s.
+const DURATION_S: f64 = 60.0;
+/// Plant rate and filter rate of the default scenario, Hz.
+const PLANT_HZ: f64 = 50.0;
+const UPDATE_HZ: f64 = 5.0;
 /// Heartbeats withheld over this span of flight time, s.
 const GAP: (f64, f64) = (18.0, 23.0);
 
@@ -117,7 +122,7 @@ fn pymavlink_autopilot_gets_converging_estimates_and_valid_guided_commands() {
     let n = |k: &str| r[k].as_u64().unwrap_or(0);
 
     // The whole flight went out at 50 Hz and everything that came back decoded.
-    assert_eq!(n("sent_ticks"), 1501, "{r}");
+    assert_eq!(n("sent_ticks"), (DURATION_S * PLANT_HZ) as u64 + 1, "{r}");
     assert_eq!(n("decode_errors"), 0);
     assert!(n("companion_heartbeats") >= 20, "{r}");
     assert_eq!(
@@ -137,7 +142,8 @@ fn pymavlink_autopilot_gets_converging_estimates_and_valid_guided_commands() {
         "THML_LOCK",
     ] {
         let c = r["named"][name].as_u64().unwrap_or(0);
-        assert!((140..=152).contains(&c), "{name}: {c}");
+        let updates = (DURATION_S * UPDATE_HZ) as u64;
+        assert!((updates - 10..=updates + 2).contains(&c), "{name}: {c}");
     }
     let errs: Vec<(f64, f64)> = r["loc_errors"]
         .as_array()
@@ -201,7 +207,9 @@ fn pymavlink_autopilot_gets_converging_estimates_and_valid_guided_commands() {
     // Bad input counted; the loss said so.
     let bad = n("bad_packets_sent");
     let foreign = n("foreign_frames_sent");
-    assert_eq!((bad, foreign), (6, 6));
+    // The script sends one of each at every tick i ≡ 100 (mod 250).
+    let each = ((DURATION_S * PLANT_HZ) as u64 - 100) / 250 + 1;
+    assert_eq!((bad, foreign), (each, each));
     assert!(
         bridge_err.contains(&format!("{bad} bad checksum")),
         "{bridge_err}"

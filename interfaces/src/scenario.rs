@@ -816,6 +816,13 @@ pub struct FilterConfig {
     /// bound. PF/APF always walk freely. Default false: it lifts the climatology's lock
     /// but slows some first locks and costs the soaring loop (`docs/RESULTS.md`).
     pub prior_invariant_walk: bool,
+    /// The share of renewed particles (injected, or out of the domain) placed where
+    /// the aircraft met lift: a random particle of the cloud (its drift, zi, w*) moved
+    /// to a point drawn around the lift-weighted centroid of the last minute's
+    /// measurements (the `centroid` estimator's; its radius the spread), while that
+    /// centroid lies within `generation_radius_m` of the aircraft; the rest are drawn
+    /// from the priors around the aircraft. Default 0.5; 0 is the paper's.
+    pub lift_proposal: f64,
 }
 
 impl FilterConfig {
@@ -857,6 +864,7 @@ impl Default for FilterConfig {
             drift_prior_sigma_mps: 1.0,
             rate_basis: RateBasis::Update,
             prior_invariant_walk: false,
+            lift_proposal: 0.5,
         }
     }
 }
@@ -1558,6 +1566,7 @@ impl Scenario {
         c.gt("filter.wstar_mean_mps", p.wstar_mean_mps, 0.0);
         c.gt("filter.wstar_gamma_shape", p.wstar_gamma_shape, 0.0);
         c.within("filter.lock_trust", p.lock_trust, 0.0, 1.0);
+        c.within("filter.lift_proposal", p.lift_proposal, 0.0, 1.0);
         c.gt("filter.reset_gap_s", p.reset_gap_s, 0.0);
         c.within("filter.max_drift_mps", p.max_drift_mps, 0.1, 30.0);
         c.ge("filter.drift_prior_sigma_mps", p.drift_prior_sigma_mps, 0.0);
@@ -1793,6 +1802,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("duration_s must be a finite number"), "{e}");
+        let e = Scenario::from_toml("[filter]\nlift_proposal = 1.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("filter.lift_proposal must be in [0, 1], got 1.5"),
+            "{e}"
+        );
     }
 
     #[test]

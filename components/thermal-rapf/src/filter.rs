@@ -40,8 +40,8 @@
 //!    shorter one, the second update after a start off the update grid, gets the full
 //!    period's walk: slightly more noise, once.) A particle that has left the domain
 //!    (centred more than [`DOMAIN_RANGE_M`] from the aircraft, `zi` above
-//!    [`ZI_CEILING_M`], `w*` above [`WSTAR_CEILING_MPS`]) is generated anew around the
-//!    aircraft and counted in `injected_fraction`: without it a regularized cloud that
+//!    [`ZI_CEILING_M`], `w*` above [`WSTAR_CEILING_MPS`]) is renewed (step 7) and
+//!    counted in `injected_fraction`: without it a regularized cloud that
 //!    hears no thermal grows by `1 + h²` in variance at every update, without bound.
 //! 3. **Weigh**: Gaussian likelihood of the block Ėa given each particle (see
 //!    [`crate::observation`], gradient term included; for the reference model the whole
@@ -75,9 +75,14 @@
 //!    from [`crate::gauss`]. Steps 5 and 6 are one pass
 //!    ([`crate::regularize::resample_jitter`]: each copy is gathered from the weighted
 //!    set and jittered on the way).
-//! 7. APF/RAPF: **inject**: each particle is replaced by a newly generated one with
+//! 7. APF/RAPF: **inject**: each particle is replaced by a renewed one with
 //!    probability `max(0, 1 − w_fast / w_slow)` (independently; drawn as geometric gaps
-//!    between replaced particles, the same law at `N p + 1` draws), where `w_slow`, `w_fast` are the
+//!    between replaced particles, the same law at `N p + 1` draws). A renewed particle
+//!    (injected, or out of the domain) is, with probability `filter.lift_proposal`
+//!    while the lift centroid (`updraft_baselines::centroid`, fed every accepted
+//!    measurement) has a recent estimate, a random particle of the cloud moved to a
+//!    point drawn around that centroid; otherwise a newly generated one. `w_slow`,
+//!    `w_fast` are the
 //!    slow and fast exponential averages of the mean likelihood (Thrun et al. §8.3.5),
 //!    kept in the log domain. **Choice**: the mean likelihood is scaled by
 //!    `σ(z) √(2π)`, `σ(z) = K1 |z| + K2` (one factor per update, so the weights are
@@ -136,6 +141,7 @@ use nalgebra::Matrix6;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Gamma, StandardNormal};
 use rand_pcg::Pcg64Mcg;
+use updraft_baselines::centroid::LiftCentroid;
 use updraft_interfaces::{
     DriftPrior, EnergyRate, EstimatorKind, FilterConfig, Header, NavState, NoiseScale, Particle,
     RateBasis, ThermalEstimate,
@@ -227,6 +233,19 @@ impl Soa {
     }
 }
 
+/// Where the lift centroid put the lift, and when.
+#[derive(Debug, Clone, Copy)]
+struct LiftCentre {
+    x_m: f64,
+    y_m: f64,
+    radius_m: f64,
+    time_ns: u64,
+}
+
+/// The lift centroid is a proposal for this long after its estimate, ns (it estimates
+/// once per sim second).
+const LIFT_CENTRE_MAX_AGE_NS: u64 = 2_000_000_000;
+
 /// Sums of the measurements since the last update.
 #[derive(Debug, Clone, Copy, Default)]
 struct Block {
@@ -274,6 +293,12 @@ pub struct ThermalFilter {
     rate_basis: RateBasis,
     /// The Metropolis test of every `zi`, `w*` move (`filter.prior_invariant_walk`).
     prior_test: Option<PriorTest>,
+    /// Share of renewed particles placed around the lift (`filter.lift_proposal`), the
+    /// centroid locator fed every accepted measurement (only when the share is
+    /// positive), and its latest estimate.
+    lift_proposal: f64,
+    lift: Option<LiftCentroid>,
+    lift_centre: Option<LiftCentre>,
     /// The on-board wind average (north, east, m/s) and the time of its last sample,
     /// ns (`drift_prior = "wind"` only).
     wind_ne_mps: [f64; 2],
@@ -328,6 +353,12 @@ fn positive_or(x: f64, fallback: f64) -> f64 {
     } else {
         fallback
     }
+}
+
+/// Whether a particle's drift, `zi` and `w*` are inside the filter's domain (finite
+/// drift, `zi` ≤ [`ZI_CEILING_M`], `w*` ≤ [`WSTAR_CEILING_MPS`]).
+fn states_in_domain(u: f64, v: f64, zi: f64, ws: f64) -> bool {
+    zi <= ZI_CEILING_M && ws <= WSTAR_CEILING_MPS && u.is_finite() && v.is_finite()
 }
 
 /// `ln((1 − α) e^a + α e^b)`, exactly, without overflow.
@@ -422,6 +453,9 @@ impl ThermalFilter {
                 }
             }),
             lock_trust: finite_or(config.lock_trust, d.lock_trust).clamp(0.0, 1.0),
+            lift_proposal: finite_or(config.lift_proposal, 0.0).clamp(0.0, 1.0),
+            lift: (config.lift_proposal > 0.0).then(|| LiftCentroid::new(config, mass_kg)),
+            lift_centre: None,
             max_drift_mps,
             max_drift2: max_drift_mps * max_drift_mps,
             drift_prior: config.drift_prior,
@@ -495,6 +529,14 @@ impl ThermalFilter {
         if self.accept(energy, nav) {
             if self.drift_prior == DriftPrior::Wind {
                 self.track_wind(t_ns, energy.airspeed_mps, nav);
+            }
+            if let Some(e) = self.lift.as_mut().and_then(|l| l.handle(energy, nav)) {
+                self.lift_centre = Some(LiftCentre {
+                    x_m: e.state_mean[0],
+                    y_m: e.state_mean[1],
+                    radius_m: e.r2_m,
+                    time_ns: t_ns,
+                });
             }
             let b = &mut self.block;
             b.count += 1;
@@ -592,21 +634,48 @@ impl ThermalFilter {
         self.p.ws[i] = regularize::reflect_above(ws, WSTAR_FLOOR_MPS);
     }
 
-    /// Generates anew around the aircraft at `(ax, ay)` every particle that has left
-    /// the domain ([`DOMAIN_RANGE_M`], [`ZI_CEILING_M`], [`WSTAR_CEILING_MPS`]; a
+    /// Renews slot `i` of `p` (an injected particle, or one that left the domain):
+    /// with probability `filter.lift_proposal`, while the lift centroid has a recent
+    /// estimate within the generation radius of the aircraft at `(ax, ay)` (a centroid
+    /// of fixes with next to no lift can lie anywhere), a random particle of the cloud
+    /// (its drift, `zi`, `w*`: what the cloud has learnt) moved to a point drawn around
+    /// the lift, each axis `σ = radius / √2` so that the RMS distance is the centroid's
+    /// radius, at most the generation radius; otherwise [`Self::generate`].
+    fn renew(&mut self, i: usize, ax: f64, ay: f64) {
+        if let Some(c) = self.lift_centre
+            && self.last_time_ns.unwrap_or(0).saturating_sub(c.time_ns) <= LIFT_CENTRE_MAX_AGE_NS
+            && (c.x_m - ax).hypot(c.y_m - ay) <= self.generation_radius_m
+            && self.rng.random::<f64>() < self.lift_proposal
+        {
+            let j = self.rng.random_range(0..self.n);
+            let p = &self.p;
+            if states_in_domain(p.u[j], p.v[j], p.zi[j], p.ws[j]) {
+                let s = c.radius_m.min(self.generation_radius_m) * std::f64::consts::FRAC_1_SQRT_2;
+                let nx: f64 = StandardNormal.sample(&mut self.rng);
+                let ny: f64 = StandardNormal.sample(&mut self.rng);
+                let p = &mut self.p;
+                p.x[i] = c.x_m + s * nx;
+                p.y[i] = c.y_m + s * ny;
+                (p.u[i], p.v[i], p.zi[i], p.ws[i]) = (p.u[j], p.v[j], p.zi[j], p.ws[j]);
+                return;
+            }
+        }
+        self.generate(i, ax, ay);
+    }
+
+    /// Renews ([`Self::renew`], the aircraft at `(ax, ay)`) every particle that has
+    /// left the domain ([`DOMAIN_RANGE_M`], [`ZI_CEILING_M`], [`WSTAR_CEILING_MPS`]; a
     /// non-finite state too); returns how many.
     fn regenerate_out_of_domain(&mut self, ax: f64, ay: f64) -> usize {
         let r2max = DOMAIN_RANGE_M * DOMAIN_RANGE_M;
         let mut count = 0;
         for i in 0..self.n {
-            let (dx, dy) = (self.p.x[i] - ax, self.p.y[i] - ay);
-            let inside = dx * dx + dy * dy <= r2max
-                && self.p.zi[i] <= ZI_CEILING_M
-                && self.p.ws[i] <= WSTAR_CEILING_MPS
-                && self.p.u[i].is_finite()
-                && self.p.v[i].is_finite();
+            let p = &self.p;
+            let (dx, dy) = (p.x[i] - ax, p.y[i] - ay);
+            let inside =
+                dx * dx + dy * dy <= r2max && states_in_domain(p.u[i], p.v[i], p.zi[i], p.ws[i]);
             if !inside {
-                self.generate(i, ax, ay);
+                self.renew(i, ax, ay);
                 count += 1;
             }
         }
@@ -948,7 +1017,9 @@ impl ThermalFilter {
     fn inject(&mut self, p: f64, ax: f64, ay: f64) -> usize {
         let n = self.n;
         if p >= 1.0 {
-            self.regenerate_positions(0..n, ax, ay);
+            for i in 0..n {
+                self.renew(i, ax, ay);
+            }
             return n;
         }
         let ln_q = (-p).ln_1p();
@@ -962,7 +1033,7 @@ impl ThermalFilter {
                 break;
             }
             i += gap as usize;
-            self.generate(i, ax, ay);
+            self.renew(i, ax, ay);
             count += 1;
             i += 1;
             if i >= n {
@@ -970,12 +1041,6 @@ impl ThermalFilter {
             }
         }
         count
-    }
-
-    fn regenerate_positions(&mut self, range: std::ops::Range<usize>, ax: f64, ay: f64) {
-        for i in range {
-            self.generate(i, ax, ay);
-        }
     }
 
     /// The prior test on each copy's `zi`, `w*` jitter (`q` holds the jittered copies,

@@ -611,8 +611,12 @@ fn adaptive_noise_injects_less_on_a_gusty_thermal_and_still_converges() {
         s
     };
     let figures = |adaptive: bool| {
+        // Every injected particle drawn from the priors: the injection rate is then the
+        // adaptive noise's alone (renewals around the lift fit a gusty thermal better
+        // whatever the noise, and would blur the comparison).
         let cfg = FilterConfig {
             adaptive_noise: adaptive,
+            lift_proposal: 0.0,
             ..config(EstimatorKind::Rapf, 600)
         };
         let (mut injected, mut n, mut errors) = (0.0, 0usize, Vec::new());
