@@ -277,9 +277,9 @@ fn the_bench_replays_a_flight_as_the_in_process_replay_does() {
 #[test]
 fn the_rapf_with_the_replay_scenario_beats_persistence_on_real_flights() {
     // The embedded `replay` scenario (the default of `updraft replay`), seed 1: the
-    // RAPF's predictive median on olsztyn is 83.5 m and on new_zealand 62.9 m, each
-    // well below the persistence baseline (127.8, 176.6 m); with the simulator's
-    // filter settings (`--scenario default`) 117.1 and 106.9 m.
+    // RAPF's predictive median on olsztyn is 57.9 m and on new_zealand 47.0 m, within
+    // the 60 m aimed at and well below the persistence baseline (127.8, 176.6 m); with
+    // the simulator's filter settings (`--scenario default`) 76.2 and 68.4 m.
     let dir = std::env::temp_dir().join(format!("updraft-replay-rapf-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let rapf = |name: &str, scenario: Option<&str>| {
@@ -306,16 +306,17 @@ fn the_rapf_with_the_replay_scenario_beats_persistence_on_real_flights() {
             s["persistence"]["median_m"].as_f64().unwrap(),
         )
     };
-    for (name, most_m) in [("olsztyn", 100.0), ("new_zealand", 80.0)] {
+    for (name, most_m) in [("olsztyn", 60.0), ("new_zealand", 60.0)] {
         let (med, pers) = rapf(name, None);
         assert!(med <= most_m, "{name}: RAPF median {med:.1} m > {most_m} m");
         assert!(
             med < 0.75 * pers,
             "{name}: RAPF median {med:.1} m against persistence {pers:.1} m"
         );
+        // The replay scenario's keys are worth more than 10 m here.
         let (sim, _) = rapf(name, Some("default"));
         assert!(
-            sim > most_m,
+            sim > med + 10.0,
             "{name}: the simulator's settings give {sim:.1} m, the replay's {med:.1} m"
         );
     }

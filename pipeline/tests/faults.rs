@@ -102,7 +102,11 @@ fn a_dropout_burst_longer_than_the_reset_gap_restarts_the_estimator() {
     let (_, short) = summary(&faulted(FaultKind::Dropout, 10.0));
     assert_eq!((short.injected, short.estimator_restarts), (1000, 0));
     assert_recovers(&short, 10.0);
-    let (_, long) = summary(&faulted(FaultKind::Dropout, 40.0));
+    // 300 s, so that the 80 % after the restart measures the fresh estimator's steady
+    // state, not its convergence (which `relock_s` bounds): a 200 s run leaves it 80 s.
+    let mut s = faulted(FaultKind::Dropout, 40.0);
+    s.duration_s = 300.0;
+    let (_, long) = summary(&s);
     assert_eq!((long.injected, long.estimator_restarts), (4000, 1));
     assert_recovers(&long, 60.0);
 }

@@ -246,6 +246,12 @@ struct LiftCentre {
 /// once per sim second).
 const LIFT_CENTRE_MAX_AGE_NS: u64 = 2_000_000_000;
 
+/// σ of a renewal around the lift, per axis, as a fraction of the centroid's radius
+/// (the lift-weighted RMS distance of its fixes): about the centroid's own error
+/// (≈ 13 m over the climatology, for radii of ≈ 50 m); a wider spread (radius / √2)
+/// locked the climatology in 88 % instead of 95 % (`docs/RESULTS.md`).
+const LIFT_SPREAD: f64 = 0.25;
+
 /// Sums of the measurements since the last update.
 #[derive(Debug, Clone, Copy, Default)]
 struct Block {
@@ -639,8 +645,8 @@ impl ThermalFilter {
     /// estimate within the generation radius of the aircraft at `(ax, ay)` (a centroid
     /// of fixes with next to no lift can lie anywhere), a random particle of the cloud
     /// (its drift, `zi`, `w*`: what the cloud has learnt) moved to a point drawn around
-    /// the lift, each axis `σ = radius / √2` so that the RMS distance is the centroid's
-    /// radius, at most the generation radius; otherwise [`Self::generate`].
+    /// the lift, each axis `σ = LIFT_SPREAD · radius` (the radius at most the
+    /// generation radius); otherwise [`Self::generate`].
     fn renew(&mut self, i: usize, ax: f64, ay: f64) {
         if let Some(c) = self.lift_centre
             && self.last_time_ns.unwrap_or(0).saturating_sub(c.time_ns) <= LIFT_CENTRE_MAX_AGE_NS
@@ -650,7 +656,7 @@ impl ThermalFilter {
             let j = self.rng.random_range(0..self.n);
             let p = &self.p;
             if states_in_domain(p.u[j], p.v[j], p.zi[j], p.ws[j]) {
-                let s = c.radius_m.min(self.generation_radius_m) * std::f64::consts::FRAC_1_SQRT_2;
+                let s = LIFT_SPREAD * c.radius_m.min(self.generation_radius_m);
                 let nx: f64 = StandardNormal.sample(&mut self.rng);
                 let ny: f64 = StandardNormal.sample(&mut self.rng);
                 let p = &mut self.p;
