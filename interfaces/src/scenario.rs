@@ -819,7 +819,7 @@ pub struct FilterConfig {
     /// The share of renewed particles (injected, or out of the domain) placed where
     /// the aircraft met lift: a random particle of the cloud (its drift, zi, w*) moved
     /// to a point drawn around the lift-weighted centroid of the last minute's
-    /// measurements (the `centroid` estimator's; its radius the spread), while that
+    /// measurements (the `centroid` estimator's; σ a quarter of its radius), while that
     /// centroid lies within `generation_radius_m` of the aircraft; the rest are drawn
     /// from the priors around the aircraft. Default 0.5; 0 is the paper's.
     pub lift_proposal: f64,
