@@ -46,7 +46,8 @@ fn locks(zi_m: f64, wstar_mps: f64, height_m: f64, lift_proposal: f64) -> (usize
 #[test]
 fn rapf_locks_on_a_weak_low_thermal_with_its_lift_proposal() {
     // zi 900 m, w* 1.5 m/s at 200 m. Measured over 20 seeds (`updraft campaign`): lock
-    // 100 %, 3.9 m with the default lift proposal, 10 %, 17.0 m without.
+    // 100 %, 3.1 m with the default lift proposal, 10 %, 17.0 m without; here 3.4 m
+    // with, 21.8 m without.
     let (locked, err) = locks(900.0, 1.5, 200.0, default_lift_proposal());
     assert!(
         locked == 4 && err < 8.0,
@@ -60,12 +61,16 @@ fn rapf_locks_on_a_weak_low_thermal_with_its_lift_proposal() {
 }
 
 #[test]
-fn rapf_stays_near_a_strong_high_thermal() {
+fn rapf_stays_inside_a_strong_high_thermal_and_locks_in_some_flights() {
     // zi 2 200 m, w* 3.5 m/s at 600 m (r2 ≈ 135 m, the 100 m grid inside the core):
-    // measured over 20 seeds, 25 % lock at 20.2 ± 13.9 m (the centroid 90 %, 14.6 m).
-    // The filter does not lock reliably here; it must stay within the thermal.
+    // measured over 20 seeds, 65 % lock at 16.2 ± 11.0 m (the centroid 90 %, 14.6 m);
+    // here 2 of 4, 16.3 m. The flat core pins the centre loosely: the filter stays well
+    // inside the thermal and locks in some flights.
     let (locked, err) = locks(2200.0, 3.5, 600.0, default_lift_proposal());
-    assert!(err < 30.0, "{locked} of 4 locked, {err:.1} m");
+    assert!(
+        locked >= 2 && err < 22.0,
+        "{locked} of 4 locked, {err:.1} m"
+    );
 }
 
 /// The filter's default lift proposal.
