@@ -813,8 +813,9 @@ pub struct FilterConfig {
     /// RPF/RAPF: keep each `zi`, `w*` move (the regularization jitter's, which carries
     /// the walk) with the Gamma priors' ratio (Metropolis), so where the measurements
     /// are silent the cloud forgets towards the prior instead of diffusing without
-    /// bound. PF/APF always walk freely. Default false: it lifts the climatology's lock
-    /// but slows some first locks and costs the soaring loop (`docs/RESULTS.md`).
+    /// bound. PF/APF always walk freely. Default false: it slows some first locks and
+    /// costs the soaring loop, and with the lift proposal it no longer lifts the
+    /// climatology's lock (`docs/RESULTS.md`).
     pub prior_invariant_walk: bool,
     /// The share of renewed particles (injected, or out of the domain) placed where
     /// the aircraft met lift: a random particle of the cloud (its drift, zi, w*) moved
