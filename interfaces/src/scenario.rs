@@ -1785,31 +1785,24 @@ mod tests {
 
     #[test]
     fn out_of_range_names_field_and_range() {
-        let e = Scenario::from_toml("[[thermal_field.thermals]]\nzi_m = -3\n")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("thermal_field.thermals[0].zi_m must be > 0, got -3"),
-            "{e}"
-        );
-        let e = Scenario::from_toml("[filter]\nalpha_fast = 1.5\n")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("filter.alpha_fast must be in [0, 1], got 1.5"),
-            "{e}"
-        );
-        let e = Scenario::from_toml("duration_s = nan\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("duration_s must be a finite number"), "{e}");
-        let e = Scenario::from_toml("[filter]\nlift_proposal = 1.5\n")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("filter.lift_proposal must be in [0, 1], got 1.5"),
-            "{e}"
-        );
+        for (toml, want) in [
+            (
+                "[[thermal_field.thermals]]\nzi_m = -3\n",
+                "thermal_field.thermals[0].zi_m must be > 0, got -3",
+            ),
+            (
+                "[filter]\nalpha_fast = 1.5\n",
+                "filter.alpha_fast must be in [0, 1], got 1.5",
+            ),
+            ("duration_s = nan\n", "duration_s must be a finite number"),
+            (
+                "[filter]\nlift_proposal = 1.5\n",
+                "filter.lift_proposal must be in [0, 1], got 1.5",
+            ),
+        ] {
+            let e = Scenario::from_toml(toml).unwrap_err().to_string();
+            assert!(e.contains(want), "{toml}: {e}");
+        }
     }
 
     #[test]

@@ -122,8 +122,6 @@ pub fn keep_log_ratio(lr: f64, u: impl FnOnce() -> f64) -> bool {
     lr >= 0.0 || (lr < 0.0 && u() < fastmath::exp(lr))
 }
 
-impl PriorTest {}
-
 #[cfg(test)]
 mod tests {
     use super::*;
