@@ -13,9 +13,10 @@
 //! region's climatology calls likely, not towards ever higher `zi`; where they do, the
 //! likelihood dominates as before (a prior ratio over one 5 m step is ≈ 1).
 //!
-//! Used by RPF/RAPF where `filter.prior_invariant_walk` is set (off by default: it lifts
-//! the climatology campaign's lock and costs the soaring loop's centring; undoing the
-//! whole 6-state move instead of `zi`, `w*` alone did no better; `docs/RESULTS.md`).
+//! Used by RPF/RAPF where `filter.prior_invariant_walk` is set (off by default: it costs
+//! the soaring loop's centring, and with the lift proposal no longer lifts the
+//! climatology campaign's lock; undoing the whole 6-state move instead of `zi`, `w*`
+//! alone did no better; `docs/RESULTS.md`).
 
 use crate::fastmath;
 
