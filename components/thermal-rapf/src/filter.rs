@@ -673,19 +673,42 @@ impl ThermalFilter {
     /// left the domain ([`DOMAIN_RANGE_M`], [`ZI_CEILING_M`], [`WSTAR_CEILING_MPS`]; a
     /// non-finite state too); returns how many.
     fn regenerate_out_of_domain(&mut self, ax: f64, ay: f64) -> usize {
-        let r2max = DOMAIN_RANGE_M * DOMAIN_RANGE_M;
         let mut count = 0;
-        for i in 0..self.n {
-            let p = &self.p;
-            let (dx, dy) = (p.x[i] - ax, p.y[i] - ay);
-            let inside =
-                dx * dx + dy * dy <= r2max && states_in_domain(p.u[i], p.v[i], p.zi[i], p.ws[i]);
-            if !inside {
-                self.renew(i, ax, ay);
-                count += 1;
-            }
+        let mut from = 0;
+        while let Some(i) = self.first_out_of_domain(from, ax, ay) {
+            self.renew(i, ax, ay);
+            count += 1;
+            from = i + 1;
         }
         count
+    }
+
+    /// The first particle at or after `from` outside the domain (see
+    /// [`Self::regenerate_out_of_domain`]). A particle out of the domain is rare, so the
+    /// scan is the cost: the test is branch-free, eight particles at a time (it
+    /// vectorises), the exact one looked for only in a group that has one.
+    fn first_out_of_domain(&self, from: usize, ax: f64, ay: f64) -> Option<usize> {
+        const GROUP: usize = 8;
+        let r2max = DOMAIN_RANGE_M * DOMAIN_RANGE_M;
+        let n = self.n;
+        let [x, y, u, v, zi, ws] = self.p.cols().map(|c| &c[from.min(n)..n]);
+        // Non-short-circuit `&`: a NaN fails every `<=`, and `u - u` is NaN for an
+        // infinite or NaN drift.
+        let outside = |i: usize| {
+            let (dx, dy) = (x[i] - ax, y[i] - ay);
+            !((dx * dx + dy * dy <= r2max)
+                & (zi[i] <= ZI_CEILING_M)
+                & (ws[i] <= WSTAR_CEILING_MPS)
+                & (u[i] - u[i] == 0.0)
+                & (v[i] - v[i] == 0.0))
+        };
+        let len = x.len();
+        let groups = len / GROUP;
+        (0..groups)
+            .find(|&g| (g * GROUP..(g + 1) * GROUP).fold(false, |any, i| any | outside(i)))
+            .map_or(groups * GROUP..len, |g| g * GROUP..(g + 1) * GROUP)
+            .find(|&i| outside(i))
+            .map(|i| from + i)
     }
 
     fn regenerate_all(&mut self, ax: f64, ay: f64) {

@@ -170,17 +170,18 @@ fn add_blocks_in<V: F64x4>(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64
     }
     let rest = full * MOMENT_BLOCK..n;
     if !rest.is_empty() {
-        let pad = |c: &[f64]| {
-            let mut p = [0.0; MOMENT_BLOCK];
+        // One zeroed buffer filled in place: `cols.map(pad)` would return (and copy)
+        // each padded array by value.
+        let mut pad = [[0.0; MOMENT_BLOCK]; NX + 4];
+        for (p, c) in pad.iter_mut().zip(cols.iter().chain(&extra).chain([&w])) {
             p[..rest.len()].copy_from_slice(&c[rest.clone()]);
-            p
-        };
-        let (pc, pe, pw) = (cols.map(pad), extra.map(pad), pad(w));
+        }
+        let (pc, pe) = pad.split_at(NX);
         add_block::<V>(
             s,
-            pc.each_ref().map(|c| block_at(c, 0)),
-            pe.each_ref().map(|c| block_at(c, 0)),
-            block_at(&pw, 0),
+            std::array::from_fn(|k| block_at(&pc[k], 0)),
+            std::array::from_fn(|j| block_at(&pe[j], 0)),
+            block_at(&pe[3], 0),
         );
     }
 }
