@@ -692,15 +692,14 @@ impl ThermalFilter {
         let r2max = DOMAIN_RANGE_M * DOMAIN_RANGE_M;
         let n = self.n;
         let [x, y, u, v, zi, ws] = self.p.cols().map(|c| &c[from.min(n)..n]);
-        // Non-short-circuit `&`: a NaN fails every `<=`, and `u - u` is NaN for an
-        // infinite or NaN drift.
+        // Non-short-circuit `&` (a NaN fails every `<=`).
         let outside = |i: usize| {
             let (dx, dy) = (x[i] - ax, y[i] - ay);
             !((dx * dx + dy * dy <= r2max)
                 & (zi[i] <= ZI_CEILING_M)
                 & (ws[i] <= WSTAR_CEILING_MPS)
-                & (u[i] - u[i] == 0.0)
-                & (v[i] - v[i] == 0.0))
+                & u[i].is_finite()
+                & v[i].is_finite())
         };
         let len = x.len();
         let groups = len / GROUP;
