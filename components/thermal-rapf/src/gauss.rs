@@ -125,9 +125,10 @@ fn list_slow(slow: &mut [u16; BLOCK], n_slow: &mut usize, base: usize, mut mask:
 }
 
 /// [`fill_blocks`] with AVX2 intrinsics: the eight lanes as two 4-wide vectors per
-/// state word, and the fast pass eight draws at a time (table gathers). The same
-/// integer and IEEE operations in the same order as the portable body (no fused
-/// multiply-add), so the output is bit-identical (a test checks it).
+/// state word, and the fast pass eight draws at a time (the table entries by scalar
+/// loads: on AMD Zen the AVX2 gathers are several times slower). The same integer and
+/// IEEE operations in the same order as the portable body (no fused multiply-add), so
+/// the output is bit-identical (a test checks it).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn fill_blocks_avx2(g: &mut Gauss, out: &mut [f64]) {
@@ -137,7 +138,7 @@ fn fill_blocks_avx2(g: &mut Gauss, out: &mut [f64]) {
     // SAFETY: AVX2 is enabled for this function (the caller checked the CPU); every
     // load and store below is in bounds of the array or slice it names (indices
     // checked by the loop bounds: `LANES * (k + 1) ≤ BLOCK_WORDS`, `8 (q + 1) ≤
-    // chunk.len()`, gather indices < LAYERS = the tables' length).
+    // chunk.len()`; the tables are indexed safely).
     unsafe {
         let ld = |p: &[u64; LANES], h: usize| _mm256_loadu_si256(p.as_ptr().add(4 * h).cast());
         // st[h][w]: state word w of lanes 4h .. 4h + 4.
@@ -175,15 +176,22 @@ fn fill_blocks_avx2(g: &mut Gauss, out: &mut [f64]) {
                 let bits = _mm256_loadu_si256(words.as_ptr().add(4 * q).cast());
                 let i = _mm256_and_si256(bits, layer_mask);
                 let u = _mm256_srli_epi32(bits, (32 - ABSCISSA_BITS) as i32);
-                let k = _mm256_i32gather_epi32(g.k.as_ptr().cast(), i, 4);
+                let mut li = [0u32; 8];
+                _mm256_storeu_si256(li.as_mut_ptr().cast(), i);
+                let li = li.map(|l| l as usize & (LAYERS - 1));
+                let k = _mm256_setr_epi32(
+                    g.k[li[0]] as i32,
+                    g.k[li[1]] as i32,
+                    g.k[li[2]] as i32,
+                    g.k[li[3]] as i32,
+                    g.k[li[4]] as i32,
+                    g.k[li[5]] as i32,
+                    g.k[li[6]] as i32,
+                    g.k[li[7]] as i32,
+                );
                 // Both below 2²³: the signed compare is the unsigned one.
                 let fast = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(k, u)));
                 for h in 0..2 {
-                    let ih = if h == 0 {
-                        _mm256_castsi256_si128(i)
-                    } else {
-                        _mm256_extracti128_si256(i, 1)
-                    };
                     let uh = if h == 0 {
                         _mm256_castsi256_si128(u)
                     } else {
@@ -194,7 +202,8 @@ fn fill_blocks_avx2(g: &mut Gauss, out: &mut [f64]) {
                     } else {
                         _mm256_extracti128_si256(bits, 1)
                     };
-                    let xs = _mm256_i32gather_pd(g.xs.as_ptr(), ih, 8);
+                    let l = &li[4 * h..4 * h + 4];
+                    let xs = _mm256_setr_pd(g.xs[l[0]], g.xs[l[1]], g.xs[l[2]], g.xs[l[3]]);
                     let z = _mm256_mul_pd(_mm256_cvtepi32_pd(uh), xs);
                     // Bit 8 (the sign) to bit 63.
                     let sign = _mm256_and_si256(
