@@ -607,7 +607,7 @@ fn pass3_block<const RING: bool>(c: &Consts, sc: &mut Scratch, n: usize) {
     }
 }
 
-/// The table lookups of a block, eight at a time by AVX2 gathers (the same cubic as
+/// The table lookups of a block, eight at a time in AVX2 (the same cubic as
 /// [`cubic`], operation for operation: the same bits); returns how many it did (the
 /// caller does the rest).
 ///
@@ -626,7 +626,7 @@ unsafe fn lookup_avx2(
     let n = pos.len().min(frac.len()).min(g.len()).min(dg.len());
     let base: *const f32 = t.coef.as_ptr().cast();
     // SAFETY: AVX2 (the caller's contract). Loads and stores: `8 (q + 1) ≤ n` for
-    // every slice. Gathers: the index is masked to `LEN − 1`, so `4 index + 3 <
+    // every slice. Table loads: the index is masked to `LEN − 1`, so `4 index + 3 <
     // 4 LEN`, the table's length in f32.
     unsafe {
         let mask = _mm256_set1_epi32(LEN as i32 - 1);
@@ -637,11 +637,21 @@ unsafe fn lookup_avx2(
         );
         for q in 0..n / 8 {
             let i = _mm256_and_si256(_mm256_loadu_si256(pos.as_ptr().add(8 * q).cast()), mask);
-            let i4 = _mm256_slli_epi32(i, 2);
-            let c0 = _mm256_i32gather_ps::<4>(base, i4);
-            let c1 = _mm256_i32gather_ps::<4>(base.add(1), i4);
-            let c2 = _mm256_i32gather_ps::<4>(base.add(2), i4);
-            let c3 = _mm256_i32gather_ps::<4>(base.add(3), i4);
+            let mut li = [0u32; 8];
+            _mm256_storeu_si256(li.as_mut_ptr().cast(), i);
+            // Entry j's four coefficients are contiguous: one 16-byte load each, then
+            // an 8 × 4 transpose (AVX2 gathers are slow on AMD Zen). `r[j]` holds
+            // entries j (low half) and j + 4 (high half).
+            let entry = |j: usize| _mm_loadu_ps(base.add(4 * li[j] as usize));
+            let r: [__m256; 4] = std::array::from_fn(|j| _mm256_set_m128(entry(j + 4), entry(j)));
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            let c0 = _mm256_shuffle_ps::<0b01_00_01_00>(t0, t2);
+            let c1 = _mm256_shuffle_ps::<0b11_10_11_10>(t0, t2);
+            let c2 = _mm256_shuffle_ps::<0b01_00_01_00>(t1, t3);
+            let c3 = _mm256_shuffle_ps::<0b11_10_11_10>(t1, t3);
             let tt = _mm256_loadu_ps(frac.as_ptr().add(8 * q));
             // g = c0 + t (c1 + t (c2 + t c3)).
             let gv = _mm256_add_ps(
