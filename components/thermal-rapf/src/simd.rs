@@ -293,11 +293,11 @@ impl F64x4 for Avx {
     #[inline(always)]
     unsafe fn gather(col: &[f64], idx: &[u32; 4]) -> Self {
         use std::arch::x86_64::*;
-        // In bounds: the caller's contract (indices < len ≤ 2³¹, so they are
-        // non-negative as the signed 32-bit offsets of the gather).
+        // Four loads, not `vgatherdpd` (slow on AMD Zen). In bounds: the caller's
+        // contract (indices < len).
         unsafe {
-            let i = _mm_loadu_si128(idx.as_ptr().cast());
-            Avx(_mm256_i32gather_pd::<8>(col.as_ptr(), i))
+            let at = |k: usize| *col.get_unchecked(idx[k] as usize);
+            Avx(_mm256_setr_pd(at(0), at(1), at(2), at(3)))
         }
     }
 }
