@@ -693,20 +693,28 @@ impl ThermalFilter {
         let n = self.n;
         let [x, y, u, v, zi, ws] = self.p.cols().map(|c| &c[from.min(n)..n]);
         // Non-short-circuit `&` (a NaN fails every `<=`).
-        let outside = |i: usize| {
-            let (dx, dy) = (x[i] - ax, y[i] - ay);
-            !((dx * dx + dy * dy <= r2max)
-                & (zi[i] <= ZI_CEILING_M)
-                & (ws[i] <= WSTAR_CEILING_MPS)
-                & u[i].is_finite()
-                & v[i].is_finite())
+        let inside = |x: f64, y: f64, u: f64, v: f64, zi: f64, ws: f64| {
+            let (dx, dy) = (x - ax, y - ay);
+            (dx * dx + dy * dy <= r2max)
+                & (zi <= ZI_CEILING_M)
+                & (ws <= WSTAR_CEILING_MPS)
+                & u.is_finite()
+                & v.is_finite()
         };
-        let len = x.len();
-        let groups = len / GROUP;
+        let at = |i: usize| !inside(x[i], y[i], u[i], v[i], zi[i], ws[i]);
+        let groups = x.len() / GROUP;
+        let group_out = |g: usize| {
+            let r = g * GROUP..(g + 1) * GROUP;
+            let c: [&[f64; GROUP]; NX] =
+                [x, y, u, v, zi, ws].map(|c| c[r.clone()].try_into().expect("one group"));
+            !(0..GROUP).fold(true, |all, k| {
+                all & inside(c[0][k], c[1][k], c[2][k], c[3][k], c[4][k], c[5][k])
+            })
+        };
         (0..groups)
-            .find(|&g| (g * GROUP..(g + 1) * GROUP).fold(false, |any, i| any | outside(i)))
-            .map_or(groups * GROUP..len, |g| g * GROUP..(g + 1) * GROUP)
-            .find(|&i| outside(i))
+            .find(|&g| group_out(g))
+            .map_or(groups * GROUP..x.len(), |g| g * GROUP..(g + 1) * GROUP)
+            .find(|&i| at(i))
             .map(|i| from + i)
     }
 
