@@ -1189,3 +1189,46 @@ impl updraft_interfaces::ThermalEstimator for ThermalFilter {
         ThermalFilter::cloud(self, max, out)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every particle out of the domain is found and renewed, wherever it lies (in a
+    /// group of the scan or in the tail after the last whole group), and only those.
+    #[test]
+    fn the_domain_scan_renews_exactly_the_particles_outside() {
+        let config = FilterConfig {
+            kind: EstimatorKind::Rapf,
+            particles: 605,
+            ..FilterConfig::default()
+        };
+        let mut f = ThermalFilter::new(&config, 2.5, 7);
+        f.regenerate_all(0.0, 0.0);
+        assert_eq!(f.regenerate_out_of_domain(0.0, 0.0), 0);
+        const FAR: f64 = DOMAIN_RANGE_M + 1.0;
+        let bad: [(usize, fn(&mut Soa, usize)); 8] = [
+            (0, |p, i| p.x[i] = FAR),
+            (7, |p, i| p.y[i] = -FAR),
+            (8, |p, i| p.u[i] = f64::INFINITY),
+            (9, |p, i| p.v[i] = f64::NAN),
+            (300, |p, i| p.zi[i] = ZI_CEILING_M * 1.01),
+            (301, |p, i| p.ws[i] = f64::NAN),
+            (600, |p, i| p.x[i] = f64::NAN),
+            (604, |p, i| p.ws[i] = WSTAR_CEILING_MPS + 1.0),
+        ];
+        let before = f.p.x.clone();
+        for (i, spoil) in &bad {
+            spoil(&mut f.p, *i);
+        }
+        assert_eq!(f.regenerate_out_of_domain(0.0, 0.0), bad.len());
+        assert_eq!(f.first_out_of_domain(0, 0.0, 0.0), None);
+        let renewed: Vec<usize> = (0..f.n).filter(|&i| f.p.x[i] != before[i]).collect();
+        // A renewed particle's centre is new (the spoiled `x` ones certainly are).
+        assert!(
+            renewed.iter().all(|i| bad.iter().any(|(b, _)| b == i)),
+            "{renewed:?}"
+        );
+        assert!(renewed.contains(&0) && renewed.contains(&600));
+    }
+}
