@@ -1207,7 +1207,8 @@ mod tests {
         f.regenerate_all(0.0, 0.0);
         assert_eq!(f.regenerate_out_of_domain(0.0, 0.0), 0);
         const FAR: f64 = DOMAIN_RANGE_M + 1.0;
-        let bad: [(usize, fn(&mut Soa, usize)); 8] = [
+        type Spoil = fn(&mut Soa, usize);
+        let bad: [(usize, Spoil); 8] = [
             (0, |p, i| p.x[i] = FAR),
             (7, |p, i| p.y[i] = -FAR),
             (8, |p, i| p.u[i] = f64::INFINITY),
