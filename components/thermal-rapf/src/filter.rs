@@ -362,9 +362,11 @@ fn positive_or(x: f64, fallback: f64) -> f64 {
 }
 
 /// Whether a particle's drift, `zi` and `w*` are inside the filter's domain (finite
-/// drift, `zi` ≤ [`ZI_CEILING_M`], `w*` ≤ [`WSTAR_CEILING_MPS`]).
+/// drift, `zi` ≤ [`ZI_CEILING_M`], `w*` ≤ [`WSTAR_CEILING_MPS`]; a NaN fails). Without
+/// branches (non-short-circuit `&`), so the domain scan vectorises.
+#[inline(always)]
 fn states_in_domain(u: f64, v: f64, zi: f64, ws: f64) -> bool {
-    zi <= ZI_CEILING_M && ws <= WSTAR_CEILING_MPS && u.is_finite() && v.is_finite()
+    (zi <= ZI_CEILING_M) & (ws <= WSTAR_CEILING_MPS) & u.is_finite() & v.is_finite()
 }
 
 /// `ln((1 − α) e^a + α e^b)`, exactly, without overflow.
@@ -695,11 +697,7 @@ impl ThermalFilter {
         // Non-short-circuit `&` (a NaN fails every `<=`).
         let inside = |x: f64, y: f64, u: f64, v: f64, zi: f64, ws: f64| {
             let (dx, dy) = (x - ax, y - ay);
-            (dx * dx + dy * dy <= r2max)
-                & (zi <= ZI_CEILING_M)
-                & (ws <= WSTAR_CEILING_MPS)
-                & u.is_finite()
-                & v.is_finite()
+            (dx * dx + dy * dy <= r2max) & states_in_domain(u, v, zi, ws)
         };
         let at = |i: usize| !inside(x[i], y[i], u[i], v[i], zi[i], ws[i]);
         let groups = x.len() / GROUP;

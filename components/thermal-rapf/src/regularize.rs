@@ -170,9 +170,9 @@ fn add_blocks_in<V: F64x4>(s: &mut MomentSums, cols: [&[f64]; NX], extra: [&[f64
     }
     let rest = full * MOMENT_BLOCK..n;
     if !rest.is_empty() {
-        // One zeroed buffer filled in place: `cols.map(pad)` would return (and copy)
-        // each padded array by value.
-        let mut pad = [[0.0; MOMENT_BLOCK]; NX + 4];
+        // One zeroed buffer filled in place (the columns, the three extras, the
+        // weights): `cols.map(pad)` would return (and copy) each padded array by value.
+        let mut pad = [[0.0; MOMENT_BLOCK]; NX + 3 + 1];
         for (p, c) in pad.iter_mut().zip(cols.iter().chain(&extra).chain([&w])) {
             p[..rest.len()].copy_from_slice(&c[rest.clone()]);
         }
