@@ -12,7 +12,7 @@ use updraft_interfaces::{EstimatorKind, Scenario};
 use updraft_log_replay::circling::{CirclingPhase, circling_phases};
 use updraft_log_replay::igc::{self, Flight, Limits};
 use updraft_log_replay::polar::{DEFAULT_GLIDER, GLIDERS, GliderPolar, Polar};
-use updraft_log_replay::replay::{AltitudeSource, Replay, ReplayConfig};
+use updraft_log_replay::replay::{AltitudeSource, DEFAULT_VARIO_LAG_S, Replay, ReplayConfig};
 use updraft_log_replay::run::{GeoReference, Restart, run_estimator, write_log};
 use updraft_log_replay::score::{
     Distances, FlightScore, LOCK_TARGET_S, LOCK_TARGET_TURNS, ReferenceThermal, read_reference,
@@ -57,8 +57,10 @@ pub struct ReplayArgs {
     /// Ignore the VAT extension: total energy from height and airspeed.
     #[arg(long)]
     pub no_vario: bool,
-    /// The vario's lag, s: each fix's netto is taken from the reading this much later.
-    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    /// The vario's lag, s: each fix's netto is taken from the reading this much later
+    /// (a damped vario reports the air it flew through about a second before; 0 takes
+    /// every reading at its own fix).
+    #[arg(long, default_value_t = DEFAULT_VARIO_LAG_S, value_name = "S")]
     pub vario_lag: f64,
     /// Also score against reference thermals (CSV
     /// `utc_s,lat_deg,lon_deg,drift_north_mps,drift_east_mps`).
@@ -249,12 +251,30 @@ pub fn load_replay(
 /// The replay `updraft run --replay` runs (every process computes the same one: the
 /// file's own polar choice, pressure altitude, TAS and VAT when present).
 pub fn bench_replay(file: &Path, scenario: &Scenario) -> Result<Replay, Error> {
-    load_replay(file, "auto", Altitude::Auto, false, false, 0.0, scenario).map(|(_, r, _)| r)
+    load_replay(
+        file,
+        "auto",
+        Altitude::Auto,
+        false,
+        false,
+        DEFAULT_VARIO_LAG_S,
+        scenario,
+    )
+    .map(|(_, r, _)| r)
 }
 
 /// The georeference of [`bench_replay`].
 pub fn bench_geo(file: &Path, scenario: &Scenario) -> Result<GeoReference, Error> {
-    load_replay(file, "auto", Altitude::Auto, false, false, 0.0, scenario).map(|(_, _, g)| g)
+    load_replay(
+        file,
+        "auto",
+        Altitude::Auto,
+        false,
+        false,
+        DEFAULT_VARIO_LAG_S,
+        scenario,
+    )
+    .map(|(_, _, g)| g)
 }
 
 /// The K2 of `--k2 auto` (W): m g times the replay's netto noise per fix, or the

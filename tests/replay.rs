@@ -277,9 +277,9 @@ fn the_bench_replays_a_flight_as_the_in_process_replay_does() {
 #[test]
 fn the_rapf_with_the_replay_scenario_beats_persistence_on_real_flights() {
     // The embedded `replay` scenario (the default of `updraft replay`), seed 1: the
-    // RAPF's predictive median on olsztyn is 57.9 m and on new_zealand 47.0 m, within
+    // RAPF's predictive median on olsztyn is 54.3 m and on new_zealand 42.9 m, within
     // the 60 m aimed at and well below the persistence baseline (127.8, 176.6 m); with
-    // the simulator's filter settings (`--scenario default`) 76.2 and 68.4 m.
+    // the simulator's filter settings (`--scenario default`) 94.3 and 64.7 m.
     let dir = std::env::temp_dir().join(format!("updraft-replay-rapf-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let rapf = |name: &str, scenario: Option<&str>| {

@@ -25,7 +25,9 @@
 //! - **Heading and bank**: heading ψ of the air velocity `v_ground − wind`; turn rate
 //!   `ω = Δψ / Δt`; bank of the coordinated turn `φ = atan(Va ω / g)`, at most 60°.
 //! - **Total-energy climb**: the `VAT` extension; without it `Δh/Δt + Δ(Va²)/(2 g Δt)`.
-//! - **Netto** `= TE climb + sink(Va, φ)` ([`crate::polar`]).
+//! - **Netto** `= TE climb + sink(Va, φ)` ([`crate::polar`]), then taken from
+//!   [`ReplayConfig::vario_lag_s`] later (default [`DEFAULT_VARIO_LAG_S`]): the netto
+//!   the vario reports a moment after the glider flew through it.
 //!
 //! The energy estimator computes `Ėa = m (Va dVa/dt − g ż) − P + Va D`; the air data
 //! are set so that it yields `m g · netto` exactly: `P = 0`, `α = 0`, pitch 0, the
@@ -52,6 +54,11 @@ pub const FLYING_SPEED_MPS: f64 = 10.0;
 pub const ENGINE_NOISE_ON: f64 = 500.0;
 /// A full turn for the wind must take at most this long, s.
 pub const MAX_TURN_S: f64 = 45.0;
+/// The vario's lag behind the position unless told otherwise, s: a logger's
+/// total-energy vario, damped, reads the air of about a second before. On the three
+/// flights of the tests 1 s lowers RAPF's predictive median on each, 2 s no longer on
+/// all (docs/RESULTS.md, "The vario's lag on the real flights").
+pub const DEFAULT_VARIO_LAG_S: f64 = 1.0;
 
 /// Which altitude the replay uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
@@ -81,7 +88,7 @@ pub struct ReplayConfig {
     pub use_vario: bool,
     /// The vario's lag behind the position, s: each fix's netto is taken from the
     /// reading this much later (interpolated between fixes), the air at the fix's
-    /// position as a low-passing vario reports it. Default 0.
+    /// position as a low-passing vario reports it. Default [`DEFAULT_VARIO_LAG_S`].
     pub vario_lag_s: f64,
 }
 
@@ -95,7 +102,7 @@ impl ReplayConfig {
             max_gap_s: 30.0,
             use_tas: true,
             use_vario: true,
-            vario_lag_s: 0.0,
+            vario_lag_s: DEFAULT_VARIO_LAG_S,
         }
     }
 }

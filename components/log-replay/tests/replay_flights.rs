@@ -176,8 +176,9 @@ fn the_vario_lag_takes_each_netto_from_the_reading_that_much_later() {
     // unshifted netto interpolated 2 s later, and the energy estimator still yields
     // m g times it; positions and times are unchanged.
     let f = flight("new_zealand.igc");
-    let r0 = replay(&f);
     let mut cfg = ReplayConfig::new(GliderPolar::by_name("ls8-15m").unwrap().polar(), 2.5);
+    cfg.vario_lag_s = 0.0;
+    let r0 = Replay::new(&f, &cfg).unwrap();
     cfg.vario_lag_s = 2.0;
     let r = Replay::new(&f, &cfg).unwrap();
     assert_eq!(r.ticks.len(), r0.ticks.len());
