@@ -195,6 +195,17 @@ impl Default for AircraftConfig {
     }
 }
 
+impl AircraftConfig {
+    /// The 1 g stall speed `√(2 m g / (ρ S CL_max))`, m/s; `None` if it is not finite
+    /// (a scenario that fails validation).
+    pub fn stall_speed_mps(&self) -> Option<f64> {
+        let v = (2.0 * self.mass_kg * crate::physics::G_MPS2
+            / (self.air_density_kgpm3 * self.wing_area_m2 * self.cl_max))
+            .sqrt();
+        v.is_finite().then_some(v)
+    }
+}
+
 /// One thermal's initial state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -1000,6 +1011,11 @@ pub struct SoarConfig {
     pub rules: SoarRules,
     /// Spacing of the search legs, m. Default 300.
     pub leg_spacing_m: f64,
+    /// Airspeed while searching, m/s (≥ 1.1 × stall); 0 flies the search at
+    /// `aircraft.cruise_airspeed_mps`, as every other state. Faster legs sweep more air
+    /// and meet more thermals, at the motor's cost (docs/RESULTS.md, "A faster
+    /// search"). Default 0.
+    pub search_airspeed_mps: f64,
     /// The search and identify waypoints stay this far inside the region's edge, m.
     /// Default 300.
     pub region_margin_m: f64,
@@ -1051,6 +1067,7 @@ impl Default for SoarConfig {
             pattern: SearchPattern::LawnMower,
             rules: SoarRules::Auto,
             leg_spacing_m: 300.0,
+            search_airspeed_mps: 0.0,
             region_margin_m: 300.0,
             trigger_mps: 0.7,
             trigger_s: 2.0,
@@ -1406,17 +1423,14 @@ impl Scenario {
         c.finite("aircraft.start_north_m", a.start_north_m);
         c.finite("aircraft.start_east_m", a.start_east_m);
         c.finite("aircraft.start_heading_deg", a.start_heading_deg);
-        if a.wing_area_m2.is_finite() && a.mass_kg.is_finite() && a.cl_max.is_finite() {
-            let stall = (2.0 * a.mass_kg * crate::physics::G_MPS2
-                / (a.air_density_kgpm3 * a.wing_area_m2 * a.cl_max))
-                .sqrt();
-            if a.cruise_airspeed_mps < 1.1 * stall {
-                c.fail(format!(
-                    "aircraft.cruise_airspeed_mps must be >= 1.1 × the stall speed ({:.1} m/s), got {}",
-                    1.1 * stall,
-                    a.cruise_airspeed_mps
-                ));
-            }
+        if let Some(stall) = a.stall_speed_mps()
+            && a.cruise_airspeed_mps < 1.1 * stall
+        {
+            c.fail(format!(
+                "aircraft.cruise_airspeed_mps must be >= 1.1 × the stall speed ({:.1} m/s), got {}",
+                1.1 * stall,
+                a.cruise_airspeed_mps
+            ));
         }
 
         let f = &self.thermal_field;
@@ -1587,6 +1601,19 @@ impl Scenario {
         let o = &g.soar;
         let q = |k: &str| format!("guidance.soar.{k}");
         c.gt(&q("leg_spacing_m"), o.leg_spacing_m, 10.0);
+        if o.search_airspeed_mps != 0.0 {
+            c.within(&q("search_airspeed_mps"), o.search_airspeed_mps, 3.0, 80.0);
+            if let Some(stall) = self.aircraft.stall_speed_mps()
+                && o.search_airspeed_mps < 1.1 * stall
+            {
+                c.fail(format!(
+                    "{} must be 0 or >= 1.1 × the stall speed ({:.1} m/s), got {}",
+                    q("search_airspeed_mps"),
+                    1.1 * stall,
+                    o.search_airspeed_mps
+                ));
+            }
+        }
         c.ge(&q("region_margin_m"), o.region_margin_m, 0.0);
         if o.region_margin_m.is_finite() && 2.0 * o.region_margin_m >= f.region_size_m {
             c.fail(format!(

@@ -37,7 +37,7 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use updraft_interfaces::{
     EnergyRate, GuidanceCommand, GuidanceMode, GuidanceTarget, Header, NavState, PlantTruth,
-    Scenario, ThermalEstimate, UpdraftModel as ScenarioModel, ardusoar, guidance_code,
+    Scenario, ThermalEstimate, UpdraftModel as ScenarioModel, ardusoar, guidance_code, soar_state,
 };
 use updraft_models::lift::ardusoar_thermalling_sink_mps;
 use updraft_models::{G_MPS2, LiftTrigger, ThermalGains, UpdraftModel};
@@ -63,6 +63,9 @@ pub struct Guidance {
     trust_enter: f64,
     trust_exit: f64,
     cruise_airspeed_mps: f64,
+    /// Airspeed in the soaring machine's search state, m/s (the cruise airspeed unless
+    /// `guidance.soar.search_airspeed_mps` sets it).
+    search_airspeed_mps: f64,
     max_bank_rad: f64,
     observation_model: UpdraftModel,
     airframe: SinkPolar,
@@ -155,6 +158,11 @@ impl Guidance {
             trust_enter: g.trust_enter,
             trust_exit: g.trust_exit,
             cruise_airspeed_mps: a.cruise_airspeed_mps,
+            search_airspeed_mps: if g.soar.search_airspeed_mps > 0.0 {
+                g.soar.search_airspeed_mps
+            } else {
+                a.cruise_airspeed_mps
+            },
             max_bank_rad: a.max_bank_deg.to_radians(),
             observation_model: convert_model(scenario.filter.observation_model),
             airframe: SinkPolar {
@@ -334,15 +342,27 @@ impl Guidance {
             cmd.target_ne_m = wp;
             ((wp[1] - pos[1]).atan2(wp[0] - pos[0]), 0.0)
         };
-        cmd.bank_cmd_rad = self.bank_for(vel, psi, course_d, feed_forward_rate);
+        cmd.bank_cmd_rad = self.bank_for(
+            self.cruise_airspeed_mps,
+            vel,
+            psi,
+            course_d,
+            feed_forward_rate,
+        );
         cmd
     }
 
     /// The lateral law: the bank for the demanded course `course_d` (rad) and
-    /// feed-forward turn rate (rad/s), from the ground velocity `vel` (or the yaw `psi`
-    /// when slow).
-    fn bank_for(&self, vel: [f64; 2], psi: f64, course_d: f64, feed_forward_rate: f64) -> f64 {
-        let va = self.cruise_airspeed_mps;
+    /// feed-forward turn rate (rad/s) at airspeed `va` (m/s), from the ground velocity
+    /// `vel` (or the yaw `psi` when slow).
+    fn bank_for(
+        &self,
+        va: f64,
+        vel: [f64; 2],
+        psi: f64,
+        course_d: f64,
+        feed_forward_rate: f64,
+    ) -> f64 {
         // Heading: the ground course when moving, else the nav yaw.
         let heading = if vel[0].hypot(vel[1]) > 1.0 {
             vel[1].atan2(vel[0])
@@ -444,7 +464,10 @@ impl Guidance {
                 self.orbit(&mut cmd, pos, &e)
             }
         };
-        cmd.bank_cmd_rad = self.bank_for(vel, nav.euler_rad[2], course, ff);
+        if cmd.state == soar_state::SEARCH {
+            cmd.airspeed_cmd_mps = self.search_airspeed_mps;
+        }
+        cmd.bank_cmd_rad = self.bank_for(cmd.airspeed_cmd_mps, vel, nav.euler_rad[2], course, ff);
         cmd
     }
 
@@ -715,13 +738,12 @@ mod tests {
         );
     }
 
-    #[test]
-    fn soar_mode_a_silent_estimator_falls_back_to_search_and_degrades_guidance() {
-        use updraft_interfaces::{Component, Tick, soar_reason, soar_state};
-        let mut s = Scenario::default();
-        s.guidance.mode = GuidanceMode::Soar;
-        s.guidance.target = GuidanceTarget::Estimate;
-        let mut g = Guidance::from_scenario(&s).unwrap();
+    /// 20 s of the soar machine at 50 Hz, in lift (netto 2 m/s) from the first tick,
+    /// with a trusted estimate at 5 Hz for the first 10 s and none after: the guidance
+    /// and every command.
+    fn fly_soar(s: &Scenario) -> (Guidance, Vec<GuidanceCommand>) {
+        use updraft_interfaces::{Component, Tick};
+        let mut g = Guidance::from_scenario(s).unwrap();
         let nav = nav_at(0.0, 0.0, 12.0, 0.0);
         let mut est = ThermalEstimate {
             state_mean: [20.0, 0.0, 0.0, 0.0, ZI_MEAN_M, WSTAR_MEAN_MPS],
@@ -730,8 +752,7 @@ mod tests {
             trust: 0.9,
             ..Default::default()
         };
-        let mut last = GuidanceCommand::default();
-        let mut states = vec![];
+        let mut commands = vec![];
         for k in 0..1000u64 {
             let t = k * 20_000_000;
             let energy = EnergyRate {
@@ -744,7 +765,6 @@ mod tests {
                 ..Default::default()
             };
             est.header.sim_time_ns = t;
-            // Estimates at 5 Hz for 10 s, then none.
             let e = (k % 10 == 0 && k < 500).then_some(&est);
             let input = GuidanceInput {
                 nav: Some(&nav),
@@ -752,19 +772,33 @@ mod tests {
                 estimate: e,
                 energy: Some(&energy),
             };
-            last = Component::step(
-                &mut g,
-                Tick {
-                    index: k,
-                    sim_time_ns: t,
-                },
-                input,
-            );
-            if states.last() != Some(&last.state) {
-                states.push(last.state);
+            let tick = Tick {
+                index: k,
+                sim_time_ns: t,
+            };
+            commands.push(Component::step(&mut g, tick, input));
+        }
+        (g, commands)
+    }
+
+    fn soar_scenario() -> Scenario {
+        let mut s = Scenario::default();
+        s.guidance.mode = GuidanceMode::Soar;
+        s.guidance.target = GuidanceTarget::Estimate;
+        s
+    }
+
+    #[test]
+    fn soar_mode_a_silent_estimator_falls_back_to_search_and_degrades_guidance() {
+        use updraft_interfaces::{soar_reason, soar_state};
+        let (g, commands) = fly_soar(&soar_scenario());
+        let mut states = vec![];
+        for c in &commands {
+            if states.last() != Some(&c.state) {
+                states.push(c.state);
             }
-            assert_eq!(last.mode, guidance_code::SOAR);
-            assert!(last.bank_cmd_rad.is_finite());
+            assert_eq!(c.mode, guidance_code::SOAR);
+            assert!(c.bank_cmd_rad.is_finite());
         }
         // Lift from the first reading: the trigger fires at 2 s, the trusted estimate
         // takes identify straight to centre.
@@ -772,10 +806,41 @@ mod tests {
             states,
             [soar_state::SEARCH, soar_state::CENTRE, soar_state::SEARCH]
         );
+        let last = commands.last().unwrap();
         assert_eq!(last.reason, soar_reason::ESTIMATOR_SILENT);
         assert!(last.estimator_silent && g.degraded());
         // Silent from 3 s after the last estimate (tick 490): tick 640.
         assert_eq!(last.state_since_ns, 640 * 20_000_000 + 20_000_000);
+    }
+
+    #[test]
+    fn the_search_flies_at_its_own_airspeed_and_every_other_state_at_cruise() {
+        use updraft_interfaces::soar_state;
+        for (search, want) in [(0.0, 12.0), (18.0, 18.0)] {
+            let mut s = soar_scenario();
+            s.guidance.soar.search_airspeed_mps = search;
+            s.validate().unwrap();
+            let (_, commands) = fly_soar(&s);
+            let speeds = |state: u32| -> Vec<f64> {
+                let v = commands.iter().filter(|c| c.state == state);
+                v.map(|c| c.airspeed_cmd_mps).collect()
+            };
+            let (searching, centring) = (speeds(soar_state::SEARCH), speeds(soar_state::CENTRE));
+            assert!(!searching.is_empty() && !centring.is_empty());
+            assert!(
+                searching.iter().all(|&v| v == want),
+                "{search}: {searching:?}"
+            );
+            assert!(
+                centring.iter().all(|&v| v == 12.0),
+                "{search}: {centring:?}"
+            );
+        }
+        // Slower than 1.1 × the default airframe's stall (≈ 8.2 m/s): refused.
+        let mut s = soar_scenario();
+        s.guidance.soar.search_airspeed_mps = 7.0;
+        let err = s.validate().unwrap_err().to_string();
+        assert!(err.contains("guidance.soar.search_airspeed_mps"), "{err}");
     }
 
     #[test]
