@@ -249,32 +249,29 @@ pub fn load_replay(
 }
 
 /// The replay `updraft run --replay` runs (every process computes the same one: the
-/// file's own polar choice, pressure altitude, TAS and VAT when present).
+/// file's own polar choice, pressure altitude, TAS and VAT when present, the default
+/// vario lag).
 pub fn bench_replay(file: &Path, scenario: &Scenario) -> Result<Replay, Error> {
-    load_replay(
-        file,
-        "auto",
-        Altitude::Auto,
-        false,
-        false,
-        DEFAULT_VARIO_LAG_S,
-        scenario,
-    )
-    .map(|(_, r, _)| r)
+    bench_load(file, scenario).map(|(_, r, _)| r)
 }
 
 /// The georeference of [`bench_replay`].
 pub fn bench_geo(file: &Path, scenario: &Scenario) -> Result<GeoReference, Error> {
+    bench_load(file, scenario).map(|(_, _, g)| g)
+}
+
+/// [`load_replay`] with `updraft replay`'s defaults.
+fn bench_load(file: &Path, scenario: &Scenario) -> Result<(Flight, Replay, GeoReference), Error> {
+    let (no_tas, no_vario) = (false, false);
     load_replay(
         file,
         "auto",
         Altitude::Auto,
-        false,
-        false,
+        no_tas,
+        no_vario,
         DEFAULT_VARIO_LAG_S,
         scenario,
     )
-    .map(|(_, _, g)| g)
 }
 
 /// The K2 of `--k2 auto` (W): m g times the replay's netto noise per fix, or the
