@@ -5,6 +5,10 @@
 /// Standard gravity `g` (m/s²; the CGPM 1901 conventional value).
 pub const G_MPS2: f64 = 9.80665;
 
+/// The slowest airspeed flown, as a multiple of the stall speed: the scenario's
+/// airspeeds, the plant's airspeed demand and the polar's optimum speeds keep it.
+pub const STALL_SPEED_MARGIN: f64 = 1.1;
+
 /// Wind speed above which thermals are disrupted (m/s; Allen 2006's Mojave desert
 /// statistics): a scenario's wind must not exceed it.
 pub const DISRUPTIVE_WIND_MPS: f64 = 12.87;

@@ -204,6 +204,13 @@ impl AircraftConfig {
             .sqrt();
         v.is_finite().then_some(v)
     }
+
+    /// The slowest airspeed the scenario may command, m/s:
+    /// [`crate::physics::STALL_SPEED_MARGIN`] × the stall speed.
+    pub fn min_airspeed_mps(&self) -> Option<f64> {
+        self.stall_speed_mps()
+            .map(|v| crate::physics::STALL_SPEED_MARGIN * v)
+    }
 }
 
 /// One thermal's initial state.
@@ -1166,6 +1173,18 @@ impl Checker {
     fn fail(&mut self, msg: String) {
         self.errors.push(msg);
     }
+    /// An airspeed of `a` at or above its [`AircraftConfig::min_airspeed_mps`]
+    /// (`or` names what else the key may be, e.g. `"0 or "`).
+    fn above_stall(&mut self, path: &str, v: f64, a: &AircraftConfig, or: &str) {
+        if let Some(min) = a.min_airspeed_mps()
+            && v < min
+        {
+            self.errors.push(format!(
+                "{path} must be {or}>= {} × the stall speed ({min:.1} m/s), got {v}",
+                crate::physics::STALL_SPEED_MARGIN
+            ));
+        }
+    }
 }
 
 /// The checks of `[thermal_field.draw]`.
@@ -1423,15 +1442,7 @@ impl Scenario {
         c.finite("aircraft.start_north_m", a.start_north_m);
         c.finite("aircraft.start_east_m", a.start_east_m);
         c.finite("aircraft.start_heading_deg", a.start_heading_deg);
-        if let Some(stall) = a.stall_speed_mps()
-            && a.cruise_airspeed_mps < 1.1 * stall
-        {
-            c.fail(format!(
-                "aircraft.cruise_airspeed_mps must be >= 1.1 × the stall speed ({:.1} m/s), got {}",
-                1.1 * stall,
-                a.cruise_airspeed_mps
-            ));
-        }
+        c.above_stall("aircraft.cruise_airspeed_mps", a.cruise_airspeed_mps, a, "");
 
         let f = &self.thermal_field;
         c.within("thermal_field.region_size_m", f.region_size_m, 200.0, 1.0e6);
@@ -1602,17 +1613,9 @@ impl Scenario {
         let q = |k: &str| format!("guidance.soar.{k}");
         c.gt(&q("leg_spacing_m"), o.leg_spacing_m, 10.0);
         if o.search_airspeed_mps != 0.0 {
-            c.within(&q("search_airspeed_mps"), o.search_airspeed_mps, 3.0, 80.0);
-            if let Some(stall) = self.aircraft.stall_speed_mps()
-                && o.search_airspeed_mps < 1.1 * stall
-            {
-                c.fail(format!(
-                    "{} must be 0 or >= 1.1 × the stall speed ({:.1} m/s), got {}",
-                    q("search_airspeed_mps"),
-                    1.1 * stall,
-                    o.search_airspeed_mps
-                ));
-            }
+            let key = q("search_airspeed_mps");
+            c.within(&key, o.search_airspeed_mps, 3.0, 80.0);
+            c.above_stall(&key, o.search_airspeed_mps, &self.aircraft, "0 or ");
         }
         c.ge(&q("region_margin_m"), o.region_margin_m, 0.0);
         if o.region_margin_m.is_finite() && 2.0 * o.region_margin_m >= f.region_size_m {
@@ -1825,6 +1828,10 @@ mod tests {
             (
                 "[filter]\nlift_proposal = 1.5\n",
                 "filter.lift_proposal must be in [0, 1], got 1.5",
+            ),
+            (
+                "[aircraft]\ncruise_airspeed_mps = 5\n",
+                "aircraft.cruise_airspeed_mps must be >= 1.1 × the stall speed (8.2 m/s), got 5",
             ),
         ] {
             let e = Scenario::from_toml(toml).unwrap_err().to_string();

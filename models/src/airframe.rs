@@ -24,7 +24,8 @@ pub const MAX_BANK_RAD: f64 = 85.0 * std::f64::consts::PI / 180.0;
 /// The polar's optimum speeds (min sink, best glide) are limited to at least this
 /// multiple of the 1 g stall speed: with a constant `CD0` the parabolic polar puts the
 /// minimum sink near the stall (`CL = sqrt(3 CD0 / k) ≈ 1.39` for the default).
-pub const STALL_SPEED_MARGIN: f64 = 1.1;
+/// Defined in `updraft_interfaces::physics` (the scenario's checks use it too).
+pub use updraft_interfaces::physics::STALL_SPEED_MARGIN;
 
 /// Airframe parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

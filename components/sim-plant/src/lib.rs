@@ -88,6 +88,7 @@ use updraft_interfaces::{
 use updraft_models::{
     Airframe, DrydenGusts, FieldNoise, G_MPS2, GustScales, RegionSink, ThermalField, ThermalState,
     UpdraftModel,
+    airframe::STALL_SPEED_MARGIN,
     energy::{expected_air_energy_rate_w, total_energy_j},
 };
 
@@ -486,7 +487,7 @@ impl Plant {
         let stall = self
             .airframe
             .stall_speed_mps(Airframe::load_factor(s.phi_rad));
-        let va_cmd = va_cmd.clamp(1.1 * stall, 3.0 * self.cruise_airspeed_mps);
+        let va_cmd = va_cmd.clamp(STALL_SPEED_MARGIN * stall, 3.0 * self.cruise_airspeed_mps);
         let bank_cmd = bank_cmd.clamp(-self.max_bank_rad, self.max_bank_rad);
         let va_dot_d = (va_cmd - s.va_mps) / self.airspeed_tau_s;
         let max_g = MAX_GAMMA_DEG.to_radians();
