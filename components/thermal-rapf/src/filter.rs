@@ -419,6 +419,7 @@ impl ThermalFilter {
         let update_hz = positive_or(config.update_hz, d.update_hz);
         let period_ns = ((1.0e9 / update_hz).round() as u64).max(1);
         let max_drift_mps = positive_or(config.max_drift_mps, d.max_drift_mps);
+        let lift_proposal = finite_or(config.lift_proposal, 0.0).clamp(0.0, 1.0);
         // The priors' mean and shape, a non-positive one replaced by the default's.
         let zi_ms = (
             positive_or(config.zi_mean_m, d.zi_mean_m),
@@ -461,8 +462,8 @@ impl ThermalFilter {
                 }
             }),
             lock_trust: finite_or(config.lock_trust, d.lock_trust).clamp(0.0, 1.0),
-            lift_proposal: finite_or(config.lift_proposal, 0.0).clamp(0.0, 1.0),
-            lift: (config.lift_proposal > 0.0).then(|| LiftCentroid::new(config, mass_kg)),
+            lift_proposal,
+            lift: (lift_proposal > 0.0).then(|| LiftCentroid::new(config, mass_kg)),
             lift_centre: None,
             max_drift_mps,
             max_drift2: max_drift_mps * max_drift_mps,
