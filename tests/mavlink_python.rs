@@ -24,15 +24,12 @@ use std::process::{Command, Stdio};
 use common::Guard;
 
 use updraft_flight_recorder::FlightLog;
-use updraft_interfaces::{EnergyRate, Health, NavState, ThermalEstimate, component_code};
+use updraft_interfaces::{EnergyRate, Health, NavState, Scenario, ThermalEstimate, component_code};
 
 const EXE: &str = env!("CARGO_BIN_EXE_updraft");
 /// Long enough for the default flight's estimate to settle inside the thermal (seed 1:
 /// within 20 m from ≈ 42 s), s.
 const DURATION_S: f64 = 60.0;
-/// Plant rate and filter rate of the default scenario, Hz.
-const PLANT_HZ: f64 = 50.0;
-const UPDATE_HZ: f64 = 5.0;
 /// Heartbeats withheld over this span of flight time, s.
 const GAP: (f64, f64) = (18.0, 23.0);
 
@@ -120,9 +117,14 @@ fn pymavlink_autopilot_gets_converging_estimates_and_valid_guided_commands() {
     );
     let r: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     let n = |k: &str| r[k].as_u64().unwrap_or(0);
+    // The default scenario's plant and filter rates, Hz (the flight is its).
+    let (plant_hz, update_hz) = {
+        let s = Scenario::default();
+        (s.clock.plant_hz, s.filter.update_hz)
+    };
 
     // The whole flight went out at 50 Hz and everything that came back decoded.
-    assert_eq!(n("sent_ticks"), (DURATION_S * PLANT_HZ) as u64 + 1, "{r}");
+    assert_eq!(n("sent_ticks"), (DURATION_S * plant_hz) as u64 + 1, "{r}");
     assert_eq!(n("decode_errors"), 0);
     assert!(n("companion_heartbeats") >= 20, "{r}");
     assert_eq!(
@@ -142,7 +144,7 @@ fn pymavlink_autopilot_gets_converging_estimates_and_valid_guided_commands() {
         "THML_LOCK",
     ] {
         let c = r["named"][name].as_u64().unwrap_or(0);
-        let updates = (DURATION_S * UPDATE_HZ) as u64;
+        let updates = (DURATION_S * update_hz) as u64;
         assert!((updates - 10..=updates + 2).contains(&c), "{name}: {c}");
     }
     let errs: Vec<(f64, f64)> = r["loc_errors"]
@@ -208,7 +210,7 @@ fn pymavlink_autopilot_gets_converging_estimates_and_valid_guided_commands() {
     let bad = n("bad_packets_sent");
     let foreign = n("foreign_frames_sent");
     // The script sends one of each at every tick i ≡ 100 (mod 250).
-    let each = ((DURATION_S * PLANT_HZ) as u64 - 100) / 250 + 1;
+    let each = ((DURATION_S * plant_hz) as u64 - 100) / 250 + 1;
     assert_eq!((bad, foreign), (each, each));
     assert!(
         bridge_err.contains(&format!("{bad} bad checksum")),
